@@ -1,0 +1,19 @@
+"""Pure-JAX reinforcement-learning tasks with Gymnasium's ids and semantics.
+
+    import envs
+    env = envs.make("CartPole-v1")
+    obs, state = env.reset(key, env.default_params)
+    obs, state, reward, terminated, truncated = env.step(key, state, action, env.default_params)
+
+This package is self-contained: it never imports `evojax_rl`.
+"""
+
+from envs import cartpole, mountain_car
+from envs.core import Env
+from envs.registry import make, register, registered
+from envs.spaces import Box, Discrete
+
+register("CartPole-v1", cartpole.make)
+register("MountainCar-v0", mountain_car.make)
+
+__all__ = ["Box", "Discrete", "Env", "make", "register", "registered"]

@@ -1,0 +1,57 @@
+"""The environment interface shared by every task in `envs`.
+
+A task is a pair of pure functions over explicit state, in the style of gymnax:
+
+    reset(key, params) -> (obs, state)
+    step(key, state, action, params) -> (obs, state, reward, terminated, truncated)
+
+`obs` is `float32 [obs_size]`, `reward` a `float32` scalar, `terminated`/`truncated` `bool` scalars. `step` never
+resets by itself: the caller (a rollout) decides what happens after an episode ends. The time limit lives in the
+task's `Params` (`max_steps`), so truncation is part of the env exactly as Gymnasium's `TimeLimit` wrapper makes it:
+`truncated` is true on the step whose count reaches the limit, whether or not that step also terminates.
+Functions are written for one agent; batch them with `jax.vmap`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Union
+
+import jax
+
+from envs.spaces import Box, Discrete
+
+ResetFn = Callable[[jax.Array, Any], tuple[jax.Array, Any]]
+StepFn = Callable[[jax.Array, Any, jax.Array, Any], tuple[jax.Array, Any, jax.Array, jax.Array, jax.Array]]
+
+
+@dataclasses.dataclass(frozen=True)
+class Env:
+    """Everything a caller needs to run one task.
+
+    Attributes:
+      env_id: Gymnasium's id of the task this env reproduces (e.g. "CartPole-v1").
+      reset, step: the pure functions described in this module's docstring.
+      default_params: the task's `Params` with Gymnasium's constants.
+      obs_size: length of the observation vector.
+      action_space: `Discrete(n)` or `Box(dim, low, high)`.
+      time_limit: Gymnasium's `max_episode_steps` (equal to `default_params.max_steps`).
+      reward_threshold: Gymnasium's `reward_threshold` (the return at which the task counts as solved).
+      obs_low, obs_high: `[obs_size]` tuples, a typical range of each observation entry; used as the
+        per-dimension scale of frontier-based exploration (not hard bounds).
+    """
+
+    env_id: str
+    reset: ResetFn
+    step: StepFn
+    default_params: Any
+    obs_size: int
+    action_space: Union[Discrete, Box]
+    time_limit: int
+    reward_threshold: float
+    obs_low: tuple[float, ...]
+    obs_high: tuple[float, ...]
+
+    @property
+    def discrete(self) -> bool:
+        return isinstance(self.action_space, Discrete)

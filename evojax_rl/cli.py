@@ -1,0 +1,224 @@
+"""`evojax-rl` command line: run | eval | envs | presets.
+
+Every error in the user's input ends the command with one line on stderr (`evojax-rl: error: ...`, naming the
+field, the value and what is allowed) and exit status 2, before anything in a run folder is touched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Optional, Sequence
+
+
+class UsageError(Exception):
+    """Bad input from the user: reported as one line with exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line instead of usage + message
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _use_all_cpu_cores() -> None:
+    """Exposes one XLA CPU device per core (before jax starts), so the population can be sharded over them.
+
+    XLA runs one device's loop on about one core; with one device per core the rollout uses every core.
+    """
+    flag = "--xla_force_host_platform_device_count"
+    if flag not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {flag}={os.cpu_count() or 1}".strip()
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="evojax-rl", description="Neuroevolution of RL policies with a vectorised JAX GA.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="evolve a policy for an env", description=(
+        "Evolve a policy. Settings are layered: the env's tuned preset, --preset, --config, --set, then flags."))
+    run.add_argument("env_id", metavar="ENV_ID")
+    run.add_argument("--pop", type=int, help="population size")
+    run.add_argument("--generations", type=int)
+    run.add_argument("--episodes", type=int, help="episodes per agent and generation")
+    run.add_argument("--seed", type=int)
+    run.add_argument("--preset", help="a named preset (see `evojax-rl presets`)")
+    run.add_argument("--config", type=Path, metavar="FILE.toml", help="a settings file (dotted keys or tables)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
+                     help="override one setting, e.g. --set mutation.rate=0.2 (repeatable)")
+    run.add_argument("--time-budget", type=float, metavar="S", help="stop after S seconds of evolution")
+    run.add_argument("--target", type=float, metavar="SCORE", help="stop when the champion scores this")
+    run.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/ENV_ID-seedN-TIME)")
+    run.add_argument("--force", action="store_true", help="overwrite a run folder that already holds a run")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    ev = sub.add_parser("eval", help="evaluate a run's champion")
+    ev.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    ev.add_argument("--episodes", type=int, default=100)
+    ev.add_argument("--gym", action="store_true", help="also evaluate in Gymnasium's own env")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+
+    sub.add_parser("envs", help="list the environments")
+    sub.add_parser("presets", help="list the presets")
+    return parser
+
+
+def _flag_overrides(args) -> dict:
+    pairs = {"pop": args.pop, "generations": args.generations, "episodes": args.episodes, "seed": args.seed,
+             "termination.time_budget": args.time_budget, "termination.target": args.target}
+    return {key: value for key, value in pairs.items() if value is not None}
+
+
+def _progress(total: int, quiet: bool):
+    """A tqdm bar (stderr) showing best/mean fitness and real env-steps/s; a no-op with --quiet."""
+    if quiet:
+        return None, lambda g, m: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="gen", file=sys.stderr, dynamic_ncols=True)
+    last = [time.perf_counter()]
+
+    def update(generation, metrics):
+        now = time.perf_counter()
+        rate = metrics["real_steps"] / max(now - last[0], 1e-9)
+        last[0] = now
+        bar.set_postfix(best=f"{metrics['best']:.1f}", mean=f"{metrics['mean']:.1f}", steps_s=f"{rate:.3g}")
+        bar.update(1)
+
+    return bar, update
+
+
+def cmd_run(args) -> int:
+    import envs
+    from evojax_rl import run_dir, settings, trainer
+
+    try:
+        resolved = settings.resolve(args.env_id, args.preset, args.config, tuple(args.assignments),
+                                    _flag_overrides(args))
+        env = envs.make(args.env_id)
+        config, params, termination = settings.build(resolved, env)
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = run_dir.prepare(args.out or Path("runs") / f"{args.env_id}-seed{resolved['seed']}-{stamp}", args.force)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+    wall = time.perf_counter()
+    run_dir.write_config(out, args.env_id, resolved)
+    log = run_dir.LogWriter(out)
+    bar, progress = _progress(termination.generations, args.quiet)
+
+    def on_generation(generation, metrics):
+        log(generation, metrics)
+        progress(generation, metrics)
+
+    try:
+        result = trainer.evolve(env, config, params, termination, seed=resolved["seed"], progress_fn=on_generation)
+    finally:
+        log.close()
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall
+    run_dir.write_champion(out, args.env_id, config.policy, result.champion)
+    summary = {
+        "env_id": args.env_id,
+        "seed": resolved["seed"],
+        "generations_run": len(result.history),
+        "stop_reason": result.stop_reason,
+        "best_training_fitness": max(m["best"] for m in result.history),
+        "champion_mean_return": result.champion_score,
+        "champion_std_return": result.champion_std,
+        "eval_episodes": termination.eval_episodes,
+        "env_steps": result.env_steps,
+        "computed_steps": int(sum(m["computed_steps"] for m in result.history)),
+        "compile_s": round(result.compile_s, 3),
+        "run_s": round(result.run_s, 3),
+        "wall_s": round(wall, 3),
+        "env_steps_per_s": round(result.env_steps / max(result.run_s, 1e-9), 1),
+    }
+    run_dir.write_summary(out, summary)
+    print(f"{args.env_id}: champion {result.champion_score:.2f} ± {result.champion_std:.2f} over "
+          f"{termination.eval_episodes} episodes after {len(result.history)} generations ({result.stop_reason}); "
+          f"{result.env_steps:,} env steps; compile {result.compile_s:.1f} s, run {result.run_s:.1f} s; {out}")
+    return 0
+
+
+def cmd_eval(args) -> int:
+    from evojax_rl import run_dir
+
+    try:
+        env_id, spec, genome = run_dir.load_champion(args.run_dir)
+        if args.episodes < 1:
+            raise ValueError(f"--episodes: {args.episodes} is out of range; allowed: >= 1")
+        import envs
+
+        env = envs.make(env_id)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    import jax
+    import numpy as np
+
+    from evojax_rl.rollout import evaluate
+
+    keys = jax.random.split(jax.random.key(args.seed), args.episodes)
+    one = jax.jit(lambda k: evaluate(k, jax.numpy.asarray(genome)[None], env, spec).returns[0])
+    jax_returns = np.asarray(jax.lax.map(one, keys))
+    results = [{"env_id": env_id, "backend": "jax", "episodes": args.episodes,
+                "mean_return": float(jax_returns.mean()), "std_return": float(jax_returns.std())}]
+    if args.gym:
+        from evojax_rl.deploy import gym_returns
+
+        gym = gym_returns(env_id, spec, genome, args.episodes, args.seed)
+        results.append({"env_id": env_id, "backend": "gymnasium", "episodes": args.episodes,
+                        "mean_return": float(gym.mean()), "std_return": float(gym.std())})
+    if args.json:
+        top = dict(results[-1])
+        if args.gym:
+            top["jax"] = {k: results[0][k] for k in ("mean_return", "std_return")}
+        print(json.dumps(top))
+    else:
+        for r in results:
+            print(f"{r['env_id']} [{r['backend']}]: {r['mean_return']:.2f} ± {r['std_return']:.2f} "
+                  f"over {r['episodes']} episodes")
+    return 0
+
+
+def cmd_envs(args) -> int:
+    import envs
+
+    for env_id in envs.registered():
+        env = envs.make(env_id)
+        space = env.action_space
+        action = f"{space.n} discrete actions" if env.discrete else f"continuous [{space.dim}] in [{space.low}, {space.high}]"
+        print(f"{env_id:28s} obs [{env.obs_size}], {action}, time limit {env.time_limit}, "
+              f"solved at {env.reward_threshold:g}")
+    return 0
+
+
+def cmd_presets(args) -> int:
+    from evojax_rl import settings
+
+    for name, description in settings.presets().items():
+        print(f"{name:8s} {description}")
+    return 0
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    commands = {"run": cmd_run, "eval": cmd_eval, "envs": cmd_envs, "presets": cmd_presets}
+    try:
+        args = _parser().parse_args(argv)
+        if args.command in ("run", "eval"):
+            _use_all_cpu_cores()
+        return commands[args.command](args)
+    except UsageError as err:
+        message = str(err)
+        print(message if message.startswith("evojax-rl") else f"evojax-rl: error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

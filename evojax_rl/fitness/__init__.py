@@ -1,0 +1,1 @@
+"""Fitness transforms applied between evaluation and selection."""

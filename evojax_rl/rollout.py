@@ -1,0 +1,161 @@
+"""Evaluation of a whole population: population x episodes x time in lockstep.
+
+Agents whose episode has ended keep being stepped (shapes stay static) but are masked: they add no reward, no
+length and no observation extremes. The population is split into chunks of `chunk` agents evaluated one after
+another, so memory is bounded by the chunk; each chunk's time loop is a `lax.while_loop` that exits as soon as all
+of its episodes are done. No per-step state is kept. On several devices (`mesh`), each device evaluates its shard
+of the population with its own chunks and early exit (`jax.shard_map`).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable, Optional
+
+import chex
+import jax
+import jax.numpy as jnp
+from jax.sharding import Mesh, PartitionSpec
+
+from envs.core import Env
+from evojax_rl.policy import PolicySpec, apply, unflatten
+
+# shaping(obs [..., O], action, reward [...], next_obs [..., O]) -> reward [...]: a reward-shaping hook applied
+# to every step inside the rollout (fitness sees the shaped reward).
+Shaping = Callable[[jax.Array, jax.Array, jax.Array, jax.Array], jax.Array]
+
+POP_AXIS = "pop"
+
+
+@chex.dataclass(frozen=True)
+class RolloutStats:
+    """Per-agent statistics of one evaluation (means over its episodes, extremes over all of them).
+
+    Attributes:
+      returns: `[pop]` mean episode return (the unshaped fitness).
+      lengths: `[pop]` mean episode length in env steps.
+      obs_min, obs_max: `[pop, obs_size]` per-dimension extremes of every observation the agent saw.
+      real_steps: `int32 [pop]` env steps taken while the agent's episodes were running (summed over episodes).
+      computed_steps: `int32 [devices * chunks]` env steps computed, masked ones included, per chunk.
+    """
+
+    returns: jax.Array
+    lengths: jax.Array
+    obs_min: jax.Array
+    obs_max: jax.Array
+    real_steps: jax.Array
+    computed_steps: jax.Array
+
+
+def _episode_keys(key: jax.Array, agents: int, episodes: int, common: bool) -> jax.Array:
+    """`[agents, episodes]` reset keys; with `common`, every agent plays the same episodes."""
+    if common:
+        return jnp.broadcast_to(jax.random.split(key, episodes)[None], (agents, episodes))
+    return jax.random.split(key, agents * episodes).reshape(agents, episodes)
+
+
+def _rollout_chunk(key, genomes, *, env: Env, env_params, spec: PolicySpec, episodes: int, horizon, common: bool,
+                   shaping: Optional[Shaping]):
+    """Runs `genomes [C, D]` for `episodes` each; returns per-agent sums over episodes and the steps computed."""
+    agents = genomes.shape[0]
+    layers = unflatten(spec, genomes)
+    k_reset, k_step = jax.random.split(key)
+    reset_keys = _episode_keys(k_reset, agents, episodes, common)
+    obs, state = jax.vmap(jax.vmap(env.reset, in_axes=(0, None)), in_axes=(0, None))(reset_keys, env_params)
+    step = jax.vmap(jax.vmap(env.step, in_axes=(0, 0, 0, None)), in_axes=(0, 0, 0, None))
+    zeros = jnp.zeros((agents, episodes), jnp.float32)
+    carry = dict(t=jnp.int32(0), obs=obs, state=state, done=jnp.zeros((agents, episodes), bool), ret=zeros,
+                 length=jnp.zeros((agents, episodes), jnp.int32), lo=obs, hi=obs)
+
+    def cond(c):
+        return (c["t"] < horizon) & ~jnp.all(c["done"])
+
+    def body(c):
+        action = apply(spec, layers, c["obs"])
+        keys = jax.random.split(jax.random.fold_in(k_step, c["t"]), agents * episodes).reshape(agents, episodes)
+        obs, state, reward, terminated, truncated = step(keys, c["state"], action, env_params)
+        if shaping is not None:
+            reward = shaping(c["obs"], action, reward, obs)
+        alive = ~c["done"]
+        seen = alive[..., None]
+        return dict(
+            t=c["t"] + 1,
+            obs=obs,
+            state=state,
+            done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
+            ret=c["ret"] + jnp.where(alive, reward, 0.0),
+            length=c["length"] + alive.astype(jnp.int32),
+            lo=jnp.where(seen, jnp.minimum(c["lo"], obs), c["lo"]),
+            hi=jnp.where(seen, jnp.maximum(c["hi"], obs), c["hi"]),
+        )
+
+    c = jax.lax.while_loop(cond, body, carry)
+    sums = (jnp.sum(c["ret"], 1), jnp.sum(c["length"], 1), jnp.min(c["lo"], 1), jnp.max(c["hi"], 1))
+    return sums, c["t"] * agents * episodes
+
+
+def _evaluate_local(key, population, *, chunk: int, episodes: int, **kwargs):
+    """Evaluates `population [n, D]` chunk after chunk on one device; returns `RolloutStats`."""
+    n, dim = population.shape
+    chunk = min(chunk, n)
+    padded = -(-n // chunk) * chunk
+    chunks = jnp.pad(population, ((0, padded - n), (0, 0))).reshape(padded // chunk, chunk, dim)
+    keys = jax.random.split(key, padded // chunk)
+    if kwargs["common"]:
+        keys = jnp.broadcast_to(key, keys.shape)  # the same episodes in every chunk
+    run = functools.partial(_rollout_chunk, episodes=episodes, **kwargs)
+    (ret, length, lo, hi), computed = jax.lax.map(lambda a: run(a[0], a[1]), (keys, chunks))
+    unpad = lambda x: x.reshape(padded, *x.shape[2:])[:n]
+    return RolloutStats(
+        returns=unpad(ret) / episodes,
+        lengths=unpad(length).astype(jnp.float32) / episodes,
+        obs_min=unpad(lo),
+        obs_max=unpad(hi),
+        real_steps=unpad(length),
+        computed_steps=computed.astype(jnp.int32),
+    )
+
+
+def evaluate(
+    key: jax.Array,
+    population: jax.Array,
+    env: Env,
+    spec: PolicySpec,
+    *,
+    env_params=None,
+    episodes: int = 1,
+    chunk: int = 4096,
+    horizon=None,
+    common: bool = True,
+    shaping: Optional[Shaping] = None,
+    mesh: Optional[Mesh] = None,
+) -> RolloutStats:
+    """Evaluates every agent of `population [pop, D]` on `episodes` episodes of `env`.
+
+    Args:
+      key: PRNG key for resets and env randomness.
+      env_params: the env's `Params` (default: `env.default_params`).
+      episodes: episodes per agent; fitness is their mean return.
+      chunk: agents evaluated at once per device (bounds memory).
+      horizon: optional step cap below the env's time limit (may be traced: truncation schedules).
+      common: every agent plays the same episodes (same reset keys), which makes their returns comparable.
+      shaping: optional reward-shaping hook (`Shaping`).
+      mesh: a 1-D `jax.sharding.Mesh` with axis `"pop"`; `pop` must divide by its size.
+    """
+    env_params = env.default_params if env_params is None else env_params
+    horizon = env.time_limit if horizon is None else horizon
+    local = functools.partial(_evaluate_local, env=env, env_params=env_params, spec=spec, episodes=episodes,
+                              chunk=chunk, horizon=horizon, common=common, shaping=shaping)
+    if mesh is None or mesh.size == 1:
+        return local(key, population)
+    pop = PartitionSpec(POP_AXIS)
+
+    def sharded(key, population):
+        if not common:
+            key = jax.random.fold_in(key, jax.lax.axis_index(POP_AXIS))
+        return local(key, population)
+
+    # check_vma=False: with common episodes the reset states are replicated while the rollout's carry varies
+    # across devices; no collective is used, so the replication check has nothing to protect.
+    return jax.shard_map(sharded, mesh=mesh, in_specs=(PartitionSpec(), pop), out_specs=pop,
+                         check_vma=False)(key, population)

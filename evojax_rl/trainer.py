@@ -1,0 +1,154 @@
+"""The generation loop: compile once, step generation by generation, stop on the first termination rule.
+
+`evolve` is the library's high-level entry point. It reports each generation to an optional
+`progress_fn(generation, metrics)` (brax-style), so callers log, draw progress bars or checkpoint without the
+loop printing anything itself. Compile time and run time are measured separately.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Callable, Optional, Union
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from envs.core import Env
+from evojax_rl import ga
+from evojax_rl.ga import GAConfig, GAParams, GAState, Task
+from evojax_rl.operators import elites
+from evojax_rl.rollout import Shaping, evaluate
+from evojax_rl.settings import Termination
+
+ProgressFn = Callable[[int, dict[str, Any]], None]
+
+TARGET_CANDIDATES = 8  # fittest agents of a generation re-evaluated when checking the target
+
+
+@dataclasses.dataclass
+class Result:
+    """What `evolve` returns.
+
+    Attributes:
+      state: the final `GAState`.
+      champion: `[D]` float32 numpy genome, the best of the candidates re-evaluated at the end.
+      champion_score: its mean return over `termination.eval_episodes` fresh episodes.
+      champion_std: the standard deviation of those returns.
+      history: one metrics dict per generation (plain Python numbers).
+      stop_reason: "generations", "target", "time_budget" or "stagnation".
+      compile_s: seconds spent compiling; run_s: seconds of the generation loop (compile excluded).
+      env_steps: real env steps of the training generations (evaluation episodes excluded).
+    """
+
+    state: GAState
+    champion: np.ndarray
+    champion_score: float
+    champion_std: float
+    history: list[dict[str, float]]
+    stop_reason: str
+    compile_s: float
+    run_s: float
+    env_steps: int
+
+
+def default_mesh(pop_size: int):
+    """A 1-D mesh over all local devices when there are several and they divide `pop_size`, else None."""
+    devices = jax.devices()
+    if len(devices) < 2 or pop_size % len(devices):
+        return None
+    return jax.sharding.Mesh(np.array(devices), ("pop",))
+
+
+def make_evaluator(task: Task, config: GAConfig, episodes: int):
+    """A jitted `(key, genomes [n, D]) -> [n, episodes] returns` on fresh episodes, one per key split."""
+
+    def run(key, genomes):
+        keys = jax.random.split(key, episodes)
+        one = lambda k: evaluate(k, genomes, task.env, config.policy, env_params=task.env_params, episodes=1,
+                                 chunk=config.chunk, common=True).returns
+        return jax.lax.map(one, keys).T
+
+    return jax.jit(run)
+
+
+def evolve(
+    env: Union[str, Env],
+    config: GAConfig,
+    params: GAParams,
+    termination: Optional[Termination] = None,
+    *,
+    seed: int = 0,
+    env_params=None,
+    shaping: Optional[Shaping] = None,
+    progress_fn: Optional[ProgressFn] = None,
+    mesh="auto",
+) -> Result:
+    """Evolves a policy for `env` (an `envs.Env` or a Gymnasium id) and returns the champion.
+
+    `mesh="auto"` shards the population over all local devices when there are several (see `default_mesh`);
+    pass None to stay on one device or a `jax.sharding.Mesh` with axis "pop".
+    """
+    env = envs.make(env) if isinstance(env, str) else env
+    termination = termination or Termination(generations=config.generations)
+    ga.check_params(params)
+    mesh = default_mesh(config.pop_size) if mesh == "auto" else mesh
+    task = Task(env=env, env_params=env_params, shaping=shaping, mesh=mesh)
+    key_run, key_eval = jax.random.split(jax.random.key(seed))
+    state = ga.init(key_run, config, params)
+
+    t0 = time.perf_counter()
+    step = jax.jit(lambda s, p: ga.step(s, config, p, task)).lower(state, params).compile()
+    evaluator = make_evaluator(task, config, termination.eval_episodes)
+    candidates_shape = jax.ShapeDtypeStruct((TARGET_CANDIDATES + 1, config.num_params), jnp.float32)
+    evaluator = evaluator.lower(key_eval, candidates_shape).compile()
+    compile_s = time.perf_counter() - t0
+
+    history: list[dict[str, float]] = []
+    stop_reason, best_so_far, since_best = "generations", -np.inf, 0
+    start = time.perf_counter()
+    for generation in range(termination.generations):
+        evaluated = state.population
+        state, metrics = step(state, params)
+        metrics = {k: float(v) for k, v in metrics.items()}
+        metrics["generation"] = generation
+        history.append(metrics)
+        if progress_fn is not None:
+            progress_fn(generation, metrics)
+        if metrics["best"] > best_so_far:
+            best_so_far, since_best = metrics["best"], 0
+        else:
+            since_best += 1
+        if termination.target is not None and metrics["best"] >= termination.target:
+            score = _best_candidate(evaluator, jax.random.fold_in(key_eval, generation), evaluated, state)[1]
+            if score >= termination.target:
+                stop_reason = "target"
+                break
+        if termination.time_budget and time.perf_counter() - start >= termination.time_budget:
+            stop_reason = "time_budget"
+            break
+        if termination.stagnation and since_best >= termination.stagnation:
+            stop_reason = "stagnation"
+            break
+    run_s = time.perf_counter() - start
+
+    champion, score, std = _best_candidate(evaluator, jax.random.fold_in(key_eval, termination.generations), evaluated, state)
+    return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
+                  stop_reason=stop_reason, compile_s=compile_s, run_s=run_s, env_steps=ga.total_steps(state.env_steps))
+
+
+def _best_candidate(evaluator, key, evaluated: jax.Array, state: GAState) -> tuple[np.ndarray, float, float]:
+    """Re-evaluates the last generation's fittest agents and the best genome so far on fresh episodes.
+
+    Training fitness comes from few episodes and is noisy; picking the champion on `eval_episodes` fresh ones
+    keeps a lucky agent from winning. Returns (genome, mean return, std of returns) of the best candidate.
+    """
+    top = evaluated[elites(state.fitness, TARGET_CANDIDATES)]
+    # On the host: the compiled evaluator takes them wherever it was compiled for, whatever the state's sharding.
+    candidates = np.asarray(jnp.concatenate([top, state.best_genome[None]]))
+    returns = np.asarray(evaluator(key, candidates))
+    means = returns.mean(axis=1)
+    best = int(np.argmax(means))
+    return np.asarray(candidates[best]), float(means[best]), float(returns[best].std())
