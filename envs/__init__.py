@@ -8,12 +8,14 @@
 This package is self-contained: it never imports `evojax_rl`.
 """
 
-from envs import cartpole, mountain_car
+from envs import cartpole, lunar_lander, mountain_car
 from envs.core import Env
 from envs.registry import make, register, registered
 from envs.spaces import Box, Discrete
 
 register("CartPole-v1", cartpole.make)
 register("MountainCar-v0", mountain_car.make)
+register("LunarLander-v3", lunar_lander.make_discrete)
+register("LunarLanderContinuous-v3", lunar_lander.make_continuous)
 
 __all__ = ["Box", "Discrete", "Env", "make", "register", "registered"]

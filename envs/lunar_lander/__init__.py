@@ -1,0 +1,32 @@
+"""LunarLander-v3 and LunarLanderContinuous-v3 as pure JAX, following Gymnasium 1.4 on pybox2d (Box2D 2.3).
+
+Modules: `geometry` (the scene's constants), `terrain`, `collision` (edge vs polygon manifold), `contact` and
+`joint` (Box2D 2.3's constraint solvers), `solver` (one world step), `env` (engines, observation, reward, end),
+`gym_bridge` (Gymnasium's random draws and state, for tests), `heuristic` (Gymnasium's controller in JAX).
+
+Not modelled: Box2D's continuous collision (TOI sub-steps at touchdown) and the baseline edge at y = 0; contact
+list order inside a body is approximated by edge index. Measured fidelity: benchmarks/results_lunar_lander.md.
+"""
+
+from envs.core import Env
+from envs.lunar_lander.env import Params, State, reset, reset_from_draws, step_continuous, step_discrete, \
+    step_from_draws
+from envs.spaces import Box, Discrete
+
+OBS_LOW = (-1.5, -1.5, -5.0, -5.0, -3.14, -5.0, 0.0, 0.0)
+OBS_HIGH = (1.5, 1.5, 5.0, 5.0, 3.14, 5.0, 1.0, 1.0)
+
+
+def make_discrete() -> Env:
+    return Env(env_id="LunarLander-v3", reset=reset, step=step_discrete, default_params=Params(), obs_size=8,
+               action_space=Discrete(4), time_limit=1000, reward_threshold=200.0, obs_low=OBS_LOW, obs_high=OBS_HIGH)
+
+
+def make_continuous() -> Env:
+    return Env(env_id="LunarLanderContinuous-v3", reset=reset, step=step_continuous, default_params=Params(),
+               obs_size=8, action_space=Box(2, -1.0, 1.0), time_limit=1000, reward_threshold=200.0,
+               obs_low=OBS_LOW, obs_high=OBS_HIGH)
+
+
+__all__ = ["Params", "State", "make_continuous", "make_discrete", "reset", "reset_from_draws", "step_continuous",
+           "step_discrete", "step_from_draws"]

@@ -1,0 +1,59 @@
+"""Rigid bodies of the lander as structure-of-arrays scalars: the hull and the two legs.
+
+Each field is a float32 scalar per agent (`[pop]` under `vmap`). Positions are centres of mass, as in Box2D's
+sweep; `origin` gives the body origin (what `b2Body::GetPosition` returns).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import chex
+import jax
+import jax.numpy as jnp
+
+from envs.lunar_lander import geometry as g
+
+
+@chex.dataclass(frozen=True)
+class Body:
+    """x, y: centre of mass (m); a: angle (rad); vx, vy: centre-of-mass velocity (m/s); w: angular velocity."""
+
+    x: jax.Array
+    y: jax.Array
+    a: jax.Array
+    vx: jax.Array
+    vy: jax.Array
+    w: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class Shape:
+    """Static (Python) description of one body: mass properties and polygon."""
+
+    inv_mass: float
+    inv_i: float
+    local_center: tuple
+    vertices: tuple
+    normals: tuple
+    centroid: tuple
+    friction: float
+
+
+HULL = Shape(inv_mass=g.HULL_INV_MASS, inv_i=g.HULL_INV_I, local_center=g.HULL_LOCAL_CENTER,
+             vertices=g.HULL_VERTICES, normals=g.HULL_NORMALS, centroid=g.HULL_CENTROID,
+             friction=g.HULL_FRICTION)
+LEG = Shape(inv_mass=g.LEG_INV_MASS, inv_i=g.LEG_INV_I, local_center=(0.0, 0.0), vertices=g.LEG_VERTICES,
+            normals=g.LEG_NORMALS, centroid=g.LEG_CENTROID, friction=g.LEG_FRICTION)
+
+
+def origin(x, y, cos, sin, shape: Shape):
+    """Body origin from the centre of mass: p = c - R(a) * local_center, in Box2D's operation order."""
+    lx, ly = shape.local_center
+    if lx == 0.0 and ly == 0.0:
+        return x, y
+    return x - (cos * lx - sin * ly), y - (sin * lx + cos * ly)
+
+
+def rotation(a):
+    return jnp.cos(a), jnp.sin(a)

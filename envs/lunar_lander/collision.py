@@ -1,0 +1,172 @@
+"""Box2D 2.3's edge-versus-polygon manifold (`b2CollideEdgeAndPolygon`, the b2EPCollider without adjacency).
+
+Every value is a float32/int32 scalar (a `[pop]` array under `vmap`); loops over the polygon's 4 or 6 vertices are
+unrolled at trace time, and "pick vertex i" is a chain of `where`s rather than a gather.
+
+The edge belongs to the static terrain body, whose transform is the identity, so the edge frame is the world frame.
+Contact feature ids are packed like Box2D's `b2ContactFeature.key` (indexA | indexB << 8 | typeA << 16 |
+typeB << 24, type 0 = vertex, 1 = face) so that warm starting matches points exactly as Box2D does.
+"""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+
+from envs.lunar_lander.geometry import POLYGON_RADIUS
+
+_RADIUS = 2.0 * POLYGON_RADIUS  # both skins
+_VERTEX, _FACE = 0, 1
+
+
+@chex.dataclass(frozen=True)
+class Manifold:
+    """One edge-polygon manifold, as Box2D stores it.
+
+    count: int32, 0..2 points. face_a: bool, True when the edge is the reference face (b2Manifold::e_faceA), else
+    the polygon face is (e_faceB). normal, point: the reference face's normal and first vertex, in the edge (world)
+    frame for face A and in the polygon's body frame for face B. p1, p2: the points, in the polygon's body frame for
+    face A and in the edge frame for face B. id1, id2: int32 feature keys.
+    """
+
+    count: jax.Array
+    face_a: jax.Array
+    nx: jax.Array
+    ny: jax.Array
+    px: jax.Array
+    py: jax.Array
+    p1x: jax.Array
+    p1y: jax.Array
+    p2x: jax.Array
+    p2y: jax.Array
+    id1: jax.Array
+    id2: jax.Array
+
+
+def _key(index_a, index_b, type_a, type_b):
+    return index_a + index_b * 256 + type_a * 65536 + type_b * 16777216
+
+
+def _pick(index, values):
+    """values[index] for a traced int `index` over a short Python list of scalars (a `where` chain)."""
+    out = values[0]
+    for i in range(1, len(values)):
+        out = jnp.where(index == i, values[i], out)
+    return out
+
+
+def _clip(v0, v1, id0, id1, nx, ny, offset, vertex_index_a):
+    """b2ClipSegmentToLine: keeps the part of segment v0-v1 behind the plane n.v = offset.
+
+    Points and ids are tuples ((x, y), (index_a, index_b, type_a, type_b)). Returns (count, out0, out1, id0, id1).
+    """
+    d0 = nx * v0[0] + ny * v0[1] - offset
+    d1 = nx * v1[0] + ny * v1[1] - offset
+    in0, in1 = d0 <= 0.0, d1 <= 0.0
+    cross = d0 * d1 < 0.0
+    count = in0.astype(jnp.int32) + in1.astype(jnp.int32) + cross.astype(jnp.int32)
+    t = d0 / jnp.where(cross, d0 - d1, 1.0)
+    ix = v0[0] + t * (v1[0] - v0[0])
+    iy = v0[1] + t * (v1[1] - v0[1])
+    id_cut = (vertex_index_a, id0[1], _VERTEX, _FACE)
+    first = tuple(jnp.where(in0, a, b) for a, b in zip(v0, v1))
+    first_id = tuple(jnp.where(in0, a, b) for a, b in zip(id0, id1))
+    both = in0 & in1
+    second = (jnp.where(both, v1[0], ix), jnp.where(both, v1[1], iy))
+    second_id = tuple(jnp.where(both, a, b) for a, b in zip(id1, id_cut))
+    return count, first, second, first_id, second_id
+
+
+def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid) -> Manifold:
+    """The manifold between edge v1->v2 (world points) and a polygon with body origin (px, py) and rotation
+    (cos, sin); `vertices`, `normals`, `centroid` are Python constants in the body frame."""
+    n = len(vertices)
+    vs = [(cos * x - sin * y + px, sin * x + cos * y + py) for x, y in vertices]
+    ns = [(cos * x - sin * y, sin * x + cos * y) for x, y in normals]
+    cx = cos * centroid[0] - sin * centroid[1] + px
+    cy = sin * centroid[0] + cos * centroid[1] + py
+
+    ex, ey = v2[0] - v1[0], v2[1] - v1[1]
+    inv_len = 1.0 / jnp.sqrt(ex * ex + ey * ey)
+    ex, ey = ex * inv_len, ey * inv_len
+    n1x, n1y = ey, -ex
+    front = n1x * (cx - v1[0]) + n1y * (cy - v1[1]) >= 0.0
+    nx, ny = jnp.where(front, n1x, -n1x), jnp.where(front, n1y, -n1y)
+
+    edge_sep = jnp.inf
+    for x, y in vs:
+        edge_sep = jnp.minimum(edge_sep, nx * (x - v1[0]) + ny * (y - v1[1]))
+
+    poly_sep, poly_index, separated = -jnp.inf, jnp.int32(0), edge_sep > _RADIUS
+    for i, ((x, y), (mx, my)) in enumerate(zip(vs, ns)):
+        s = jnp.minimum(-mx * (x - v1[0]) - my * (y - v1[1]), -mx * (x - v2[0]) - my * (y - v2[1]))
+        separated = separated | (s > _RADIUS)
+        better = s > poly_sep
+        poly_index = jnp.where(better, i, poly_index)
+        poly_sep = jnp.where(better, s, poly_sep)
+    face_a = ~(poly_sep > 0.98 * edge_sep + 0.001)
+
+    # Edge as reference face: the incident face is the polygon face most anti-parallel to the edge normal.
+    best, best_value = jnp.int32(0), nx * ns[0][0] + ny * ns[0][1]
+    for i in range(1, n):
+        value = nx * ns[i][0] + ny * ns[i][1]
+        best = jnp.where(value < best_value, i, best)
+        best_value = jnp.minimum(value, best_value)
+    i2 = jnp.where(best + 1 < n, best + 1, 0)
+    xs, ys = [v[0] for v in vs], [v[1] for v in vs]
+    a_ie0, a_ie1 = (_pick(best, xs), _pick(best, ys)), (_pick(i2, xs), _pick(i2, ys))
+    a_rv1 = tuple(jnp.where(front, a, b) for a, b in zip(v1, v2))
+    a_rv2 = tuple(jnp.where(front, b, a) for a, b in zip(v1, v2))
+    a_i1, a_i2 = jnp.where(front, 0, 1), jnp.where(front, 1, 0)
+
+    # Polygon face as reference: the incident segment is the edge itself.
+    j2 = jnp.where(poly_index + 1 < n, poly_index + 1, 0)
+    b_rv1 = (_pick(poly_index, xs), _pick(poly_index, ys))
+    b_rv2 = (_pick(j2, xs), _pick(j2, ys))
+    b_rn = (_pick(poly_index, [m[0] for m in ns]), _pick(poly_index, [m[1] for m in ns]))
+
+    sel = lambda a, b: tuple(jnp.where(face_a, p, q) for p, q in zip(a, b))  # noqa: E731
+    ie0, ie1 = sel(a_ie0, v1), sel(a_ie1, v2)
+    id0 = sel((0, best, _FACE, _VERTEX), (0, poly_index, _VERTEX, _FACE))
+    id1 = sel((0, i2, _FACE, _VERTEX), (0, poly_index, _VERTEX, _FACE))
+    rv1, rv2 = sel(a_rv1, b_rv1), sel(a_rv2, b_rv2)
+    rnx, rny = sel((nx, ny), b_rn)
+    ri1, ri2 = jnp.where(face_a, a_i1, poly_index), jnp.where(face_a, a_i2, j2)
+
+    s1x, s1y = rny, -rnx
+    off1 = s1x * rv1[0] + s1y * rv1[1]
+    off2 = -s1x * rv2[0] - s1y * rv2[1]
+    c1, p0, p1, q0, q1 = _clip(ie0, ie1, id0, id1, s1x, s1y, off1, ri1)
+    c2, p0, p1, q0, q1 = _clip(p0, p1, q0, q1, -s1x, -s1y, off2, ri2)
+    valid = (~separated) & (c1 >= 2) & (c2 >= 2)
+
+    keep0 = valid & (rnx * (p0[0] - rv1[0]) + rny * (p0[1] - rv1[1]) <= _RADIUS)
+    keep1 = valid & (rnx * (p1[0] - rv1[0]) + rny * (p1[1] - rv1[1]) <= _RADIUS)
+
+    def to_local(p):
+        dx, dy = p[0] - px, p[1] - py
+        lx, ly = cos * dx + sin * dy, -sin * dx + cos * dy
+        return jnp.where(face_a, lx, p[0]), jnp.where(face_a, ly, p[1])
+
+    def key(q):
+        face_key = _key(q[0], q[1], q[2], q[3])
+        swapped = _key(q[1], q[0], q[3], q[2])
+        return jnp.where(face_a, face_key, swapped).astype(jnp.int32)
+
+    l0, l1 = to_local(p0), to_local(p1)
+    k0, k1 = key(q0), key(q1)
+    # Box2D compacts the kept points: if only the second survives it becomes point 1.
+    first = lambda a, b: jnp.where(keep0, a, b)  # noqa: E731
+    local_nx = jnp.where(face_a, rnx, _pick(poly_index, [m[0] for m in normals]))
+    local_ny = jnp.where(face_a, rny, _pick(poly_index, [m[1] for m in normals]))
+    local_px = jnp.where(face_a, rv1[0], _pick(poly_index, [v[0] for v in vertices]))
+    local_py = jnp.where(face_a, rv1[1], _pick(poly_index, [v[1] for v in vertices]))
+    return Manifold(
+        count=keep0.astype(jnp.int32) + keep1.astype(jnp.int32),
+        face_a=face_a,
+        nx=local_nx, ny=local_ny, px=local_px, py=local_py,
+        p1x=first(l0[0], l1[0]), p1y=first(l0[1], l1[1]),
+        p2x=l1[0], p2y=l1[1],
+        id1=first(k0, k1), id2=k1,
+    )

@@ -1,0 +1,105 @@
+"""Bridges to a live Gymnasium LunarLander: its random draws and its Box2D state as a JAX `State`.
+
+Used by the parity tests and the benchmark; imports Gymnasium/Box2D only when called.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.lunar_lander import geometry as g
+
+
+def draws(seed: int, n_steps: int, enable_wind: bool = False) -> dict:
+    """Gymnasium's random stream for `reset(seed=seed)` followed by `n_steps` steps.
+
+    Returns numpy arrays: heights `[12]`, force `[2]`, wind_idx, torque_idx (ints, 0 without wind) and dispersion
+    `[n_steps + 1, 2]` (row 0 is consumed by the reset's internal step), in the order Gymnasium draws them.
+    """
+    from gymnasium.utils import seeding
+
+    rng, _ = seeding.np_random(seed)
+    heights = rng.uniform(0, g.H / 2, size=(g.CHUNKS + 1,))
+    force = np.array([rng.uniform(-1000.0, 1000.0), rng.uniform(-1000.0, 1000.0)])
+    wind_idx = torque_idx = 0
+    if enable_wind:
+        wind_idx = int(rng.integers(-9999, 9999))
+        torque_idx = int(rng.integers(-9999, 9999))
+    dispersion = rng.uniform(-1.0, 1.0, size=(n_steps + 1, 2)) / g.SCALE
+    return dict(heights=heights.astype(np.float32), force=force.astype(np.float32), wind_idx=wind_idx,
+                torque_idx=torque_idx, dispersion=dispersion.astype(np.float32))
+
+
+def _body(b):
+    from envs.lunar_lander.body import Body
+
+    c, v = b.worldCenter, b.linearVelocity
+    f = np.float32
+    return Body(x=f(c[0]), y=f(c[1]), a=f(b.angle), vx=f(v[0]), vy=f(v[1]), w=f(b.angularVelocity))
+
+
+def state_from_gym(env, sleep_time=(0.0, 0.0, 0.0), time: int = 0):
+    """The JAX `State` equal to a live Gymnasium env's (bodies, joint and contact impulses, flags, shaping).
+
+    Box2D's sleep timers are not readable from Python: pass them (the tests track them with Box2D's rule).
+    """
+    import jax.numpy as jnp
+
+    from envs.lunar_lander import solver
+    from envs.lunar_lander.env import State
+
+    u = env.unwrapped
+    joint_impulse = np.zeros((2, 4), np.float32)
+    for k, leg in enumerate(u.legs):
+        j = leg.joint
+        force = j.GetReactionForce(g.INV_DT)
+        joint_impulse[k] = (force[0] * g.DT, force[1] * g.DT, j.GetReactionTorque(g.INV_DT) * g.DT,
+                            j.GetMotorTorque(g.INV_DT) * g.DT)
+
+    edge = np.full(6, -1, np.int32)
+    count = np.zeros(6, np.int32)
+    ids = np.full((6, 2), -1, np.int32)
+    imp = np.zeros((6, 4), np.float32)
+    bodies = [u.lander, u.legs[0], u.legs[1]]
+    fixtures = list(u.moon.fixtures)
+    used = [0, 0, 0]
+    # pybox2d wraps each access in a new Python object: compare with ==, never `is`.
+    for ce in u.world.contacts:
+        fa, fb = ce.fixtureA, ce.fixtureB
+        if fb.body == u.moon:
+            fa, fb = fb, fa
+        if not fa.body == u.moon or not ce.touching:
+            continue
+        v1, v2 = fa.shape.vertices
+        if v1[0] == 0.0 and v2[0] == g.W:  # the baseline edge, not modelled
+            continue
+        e = int(round(v1[0] / 2.0))
+        b = next(i for i, body in enumerate(bodies) if body == fb.body)
+        if used[b] >= 2:
+            continue
+        s = 2 * b + used[b]
+        used[b] += 1
+        m = ce.manifold
+        edge[s], count[s] = e, m.pointCount
+        for p in range(m.pointCount):
+            pt = m.points[p]
+            ids[s, p] = pt.id.key
+            imp[s, p] = pt.normalImpulse
+            imp[s, 2 + p] = pt.tangentImpulse
+    contacts = solver.Contacts(
+        edge=jnp.asarray(edge), count=jnp.asarray(count), id1=jnp.asarray(ids[:, 0]), id2=jnp.asarray(ids[:, 1]),
+        n1=jnp.asarray(imp[:, 0]), n2=jnp.asarray(imp[:, 1]), t1=jnp.asarray(imp[:, 2]), t2=jnp.asarray(imp[:, 3]))
+
+    terrain_y = np.array([f.shape.vertices[0][1] for f in fixtures[1:]] + [fixtures[-1].shape.vertices[1][1]],
+                         np.float32)
+    wind = getattr(u, "wind_idx", 0) if u.enable_wind else 0
+    torque = getattr(u, "torque_idx", 0) if u.enable_wind else 0
+    hull, leg0, leg1 = (_body(b) for b in bodies)
+    return State(
+        hull=hull, leg0=leg0, leg1=leg1, joint_impulse=jnp.asarray(joint_impulse), contacts=contacts,
+        leg_contact=jnp.asarray([bool(u.legs[0].ground_contact), bool(u.legs[1].ground_contact)]),
+        game_over=jnp.bool_(bool(u.game_over)), sleep_time=jnp.asarray(sleep_time, jnp.float32),
+        awake=jnp.bool_(bool(u.lander.awake)),
+        prev_shaping=jnp.float32(u.prev_shaping if u.prev_shaping is not None else 0.0),
+        terrain_y=jnp.asarray(terrain_y), wind_idx=jnp.int32(wind), torque_idx=jnp.int32(torque),
+        time=jnp.int32(time))

@@ -1,0 +1,210 @@
+"""One `b2World::Step(1/50, velocity_iterations, position_iterations)` for the lander's fixed scene (Box2D 2.3).
+
+The scene: hull + 2 legs (one island, joined by 2 revolute joints) over 10 static terrain edges. Each body keeps
+two contact slots, for the two terrain edges under its x-range (edges are 2 m wide and a body is < 1.3 m wide, so
+no other edge can be within the 0.02 m contact distance). The baseline edge at y = 0 lies under the terrain and is
+left out. Order of operations, as in Box2D:
+
+1. Collide: manifolds at the start-of-step poses; warm-start impulses carried by feature id; begin/end events.
+2. Island solve: integrate forces; warm start contacts then joints; velocity iterations (joint of legs[1], joint of
+   legs[0], then contacts of legs[1], hull, legs[0]); integrate positions with Box2D's clamps; position iterations
+   (contacts then joints) with Box2D's early exit; sleep bookkeeping.
+
+Continuous collision (TOI sub-stepping) is not modelled: see the package docstring for its measured effect.
+Loops over iterations are `lax.fori_loop` / `lax.while_loop`; everything inside is per-agent scalar arithmetic.
+"""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+
+from envs.lunar_lander import contact, geometry as g, joint
+from envs.lunar_lander.body import HULL, LEG, Body, origin
+from envs.lunar_lander.collision import Manifold, collide_edge_polygon
+
+SHAPES = (HULL, LEG, LEG)  # body order: hull, legs[0], legs[1]
+# Box2D's island order (a depth-first search seeded at the newest body, legs[1]): contacts of legs[1], the hull,
+# legs[0]; within a body the newest contact first, approximated here by the higher edge index first.
+CONTACT_ORDER = (5, 4, 1, 0, 3, 2)  # slot = 2 * body + j, j = 0 for edge k, 1 for edge k + 1
+JOINT_ORDER = (1, 0)
+
+
+@chex.dataclass(frozen=True)
+class Contacts:
+    """Contact slots of the last step, `[6]` each, slot = 2 * body + j (body 0 hull, 1 legs[0], 2 legs[1]).
+
+    edge: int32 terrain edge index 0..9 (-1: none). count: int32 manifold points. id1, id2: int32 feature keys.
+    n1, n2, t1, t2: accumulated normal / tangent impulses (N s) for warm starting.
+    """
+
+    edge: jax.Array
+    count: jax.Array
+    id1: jax.Array
+    id2: jax.Array
+    n1: jax.Array
+    n2: jax.Array
+    t1: jax.Array
+    t2: jax.Array
+
+
+def empty_contacts() -> Contacts:
+    i = jnp.full((6,), -1, jnp.int32)
+    z = jnp.zeros((6,), jnp.float32)
+    return Contacts(edge=i, count=jnp.zeros((6,), jnp.int32), id1=i, id2=i, n1=z, n2=z, t1=z, t2=z)
+
+
+def _edge_x(e):
+    return 2.0 * e.astype(jnp.float32)
+
+
+def _first_edge(body: Body, cos, sin, shape):
+    """Index k of the left one of the two edges under the body (its x-range widened by 0.1 m)."""
+    ox, oy = origin(body.x, body.y, cos, sin, shape)
+    xmin = None
+    for vx, vy in shape.vertices:
+        x = cos * vx - sin * vy + ox
+        xmin = x if xmin is None else jnp.minimum(xmin, x)
+    return jnp.clip(jnp.floor((xmin - 0.1) * 0.5), 0, 8).astype(jnp.int32), ox, oy
+
+
+def collide(bodies, old: Contacts, terrain_y):
+    """Box2D's Collide for the 6 slots. Returns (manifolds [6 list], carried Contacts, begin [6], end [6]).
+
+    `terrain_y` is `[11]` float32, the terrain vertex heights at x = 0, 2, ..., 20 m. `end[s]` flags old slot s,
+    `begin[s]` new slot s.
+    """
+    manifolds, edges = [], []
+    for b, (body, shape) in enumerate(zip(bodies, SHAPES)):
+        cos, sin = jnp.cos(body.a), jnp.sin(body.a)
+        k, ox, oy = _first_edge(body, cos, sin, shape)
+        for j in range(2):
+            e = k + j
+            v1 = (_edge_x(e), terrain_y[e])
+            v2 = (_edge_x(e + 1), terrain_y[e + 1])
+            manifolds.append(collide_edge_polygon(v1, v2, ox, oy, cos, sin, shape.vertices, shape.normals,
+                                                  shape.centroid))
+            edges.append(e)
+
+    fields = {f: [] for f in ("n1", "n2", "t1", "t2")}
+    begin, touching_new = [], []
+    for s, (m, e) in enumerate(zip(manifolds, edges)):
+        b = s // 2
+        n1 = n2 = t1 = t2 = jnp.float32(0.0)
+        was = jnp.bool_(False)
+        for r in (2 * b, 2 * b + 1):
+            match = old.edge[r] == e
+            was = was | (match & (old.count[r] > 0))
+            for key, on, dst in ((m.id1, m.count >= 1, 0), (m.id2, m.count >= 2, 1)):
+                hit1 = match & on & (old.count[r] >= 1) & (old.id1[r] == key)
+                hit2 = match & on & (old.count[r] >= 2) & (old.id2[r] == key) & ~hit1
+                nv = jnp.where(hit1, old.n1[r], jnp.where(hit2, old.n2[r], 0.0))
+                tv = jnp.where(hit1, old.t1[r], jnp.where(hit2, old.t2[r], 0.0))
+                if dst == 0:
+                    n1, t1 = n1 + nv, t1 + tv
+                else:
+                    n2, t2 = n2 + nv, t2 + tv
+        for f, v in zip(("n1", "n2", "t1", "t2"), (n1, n2, t1, t2)):
+            fields[f].append(v)
+        touching_new.append(m.count > 0)
+        begin.append((m.count > 0) & ~was)
+
+    end = []
+    for r in range(6):
+        b = r // 2
+        still = jnp.bool_(False)
+        for s in (2 * b, 2 * b + 1):
+            still = still | ((edges[s] == old.edge[r]) & touching_new[s])
+        end.append((old.count[r] > 0) & ~still)
+
+    carried = Contacts(
+        edge=jnp.stack(edges), count=jnp.stack([m.count for m in manifolds]),
+        id1=jnp.stack([m.id1 for m in manifolds]), id2=jnp.stack([m.id2 for m in manifolds]),
+        **{f: jnp.stack(v) for f, v in fields.items()},
+    )
+    return manifolds, carried, jnp.stack(begin), jnp.stack(end)
+
+
+def _vel(b: Body):
+    return (b.vx, b.vy, b.w)
+
+
+def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
+          velocity_iterations, position_iterations):
+    """b2Island::Solve. `joint_impulses` is a pair of (px, py, lz, motor) tuples; `force` (fx, fy) N and `torque`
+    N m act on the hull. Returns (bodies, contacts, joint_impulses, position_solved)."""
+    h = g.DT
+    hull, leg0, leg1 = bodies
+    hull = hull.replace(vx=hull.vx + h * (HULL.inv_mass * force[0]),
+                        vy=hull.vy + h * (gravity + HULL.inv_mass * force[1]),
+                        w=hull.w + h * HULL.inv_i * torque)
+    leg0 = leg0.replace(vy=leg0.vy + h * gravity)
+    leg1 = leg1.replace(vy=leg1.vy + h * gravity)
+    bodies = (hull, leg0, leg1)
+    rot = [(jnp.cos(b.a), jnp.sin(b.a)) for b in bodies]
+
+    vel = [_vel(b) for b in bodies]
+    cons, imps = [None] * 6, [None] * 6
+    for s in CONTACT_ORDER:
+        b = s // 2
+        c, on1, on2 = contact.prepare(manifolds[s], bodies[b].x, bodies[b].y, *rot[b], SHAPES[b])
+        cons[s] = c
+        imps[s] = (contacts.n1[s], contacts.n2[s], contacts.t1[s], contacts.t2[s])
+        vel[b] = contact.warm_start(c, on1, on2, imps[s], *vel[b], SHAPES[b])
+    jcons, jimps = [None, None], list(joint_impulses)
+    for k in JOINT_ORDER:
+        jcons[k], jimps[k] = joint.prepare(k, bodies[0].a, bodies[1 + k].a, jimps[k])
+        vel[0], vel[1 + k] = joint.warm_start(jcons[k], jimps[k], vel[0], vel[1 + k])
+
+    def velocity_iteration(_, carry):
+        vel, jimps, imps = (list(x) for x in carry)
+        for k in JOINT_ORDER:
+            jimps[k], vel[0], vel[1 + k] = joint.solve_velocity(k, jcons[k], jimps[k], vel[0], vel[1 + k])
+        for s in CONTACT_ORDER:
+            b = s // 2
+            imps[s], *v = contact.solve_velocity(cons[s], SHAPES[b].friction, imps[s], *vel[b], SHAPES[b])
+            vel[b] = tuple(v)
+        return tuple(vel), tuple(jimps), tuple(imps)
+
+    vel, jimps, imps = jax.lax.fori_loop(0, velocity_iterations, velocity_iteration,
+                                         (tuple(vel), tuple(jimps), tuple(imps)))
+    # Points the velocity solver skipped keep the impulses carried into this step (Box2D stores only solved ones).
+    contacts = contacts.replace(
+        n1=jnp.stack([i[0] for i in imps]), t1=jnp.stack([i[2] for i in imps]),
+        n2=jnp.where(jnp.stack([c.block for c in cons]), jnp.stack([i[1] for i in imps]), contacts.n2),
+        t2=jnp.where(jnp.stack([c.block for c in cons]), jnp.stack([i[3] for i in imps]), contacts.t2),
+    )
+
+    pos, vel = [], list(vel)
+    for i, b in enumerate(bodies):
+        vx, vy, w = vel[i]
+        tx, ty = h * vx, h * vy
+        t2 = tx * tx + ty * ty
+        ratio = jnp.where(t2 > g.MAX_TRANSLATION ** 2, g.MAX_TRANSLATION / jnp.sqrt(t2), 1.0)
+        vx, vy = jnp.where(t2 > g.MAX_TRANSLATION ** 2, vx * ratio, vx), jnp.where(
+            t2 > g.MAX_TRANSLATION ** 2, vy * ratio, vy)
+        r = h * w
+        w = jnp.where(r * r > g.MAX_ROTATION ** 2, w * (g.MAX_ROTATION / jnp.abs(r)), w)
+        pos.append((b.x + h * vx, b.y + h * vy, b.a + h * w))
+        vel[i] = (vx, vy, w)
+
+    def position_iteration(carry):
+        i, _, pos = carry
+        pos = list(pos)
+        min_sep = jnp.float32(0.0)
+        for s in CONTACT_ORDER:
+            b = s // 2
+            x, y, a, sep = contact.solve_position(manifolds[s], *pos[b], SHAPES[b])
+            pos[b] = (x, y, a)
+            min_sep = jnp.minimum(min_sep, sep)
+        ok = min_sep >= -3.0 * g.LINEAR_SLOP
+        for k in JOINT_ORDER:
+            pos[0], pos[1 + k], jok = joint.solve_position(k, jcons[k], pos[0], pos[1 + k])
+            ok = ok & jok
+        return i + 1, ok, tuple(pos)
+
+    _, solved, pos = jax.lax.while_loop(lambda c: (c[0] < position_iterations) & ~c[1], position_iteration,
+                                        (jnp.int32(0), jnp.bool_(False), tuple(pos)))
+    bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))
+    return bodies, contacts, jimps, solved
