@@ -22,6 +22,7 @@ from evojax_rl.ga import GAConfig, GAParams, GAState, Task
 from evojax_rl.operators import elites
 from evojax_rl.rollout import Shaping, evaluate
 from evojax_rl.settings import Termination
+from evojax_rl.sharding import default_mesh, replicated, state_shardings
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
 
@@ -52,14 +53,6 @@ class Result:
     compile_s: float
     run_s: float
     env_steps: int
-
-
-def default_mesh(pop_size: int):
-    """A 1-D mesh over all local devices when there are several and they divide `pop_size`, else None."""
-    devices = jax.devices()
-    if len(devices) < 2 or pop_size % len(devices):
-        return None
-    return jax.sharding.Mesh(np.array(devices), ("pop",))
 
 
 def make_evaluator(task: Task, config: GAConfig, episodes: int):
@@ -100,7 +93,15 @@ def evolve(
     state = ga.init(key_run, config, params)
 
     t0 = time.perf_counter()
-    step = jax.jit(lambda s, p: ga.step(s, config, p, task)).lower(state, params).compile()
+    run_step = lambda s, p: ga.step(s, config, p, task)
+    if mesh is None:
+        step = jax.jit(run_step)
+    else:
+        shardings = state_shardings(state, config.pop_size, mesh)
+        state = jax.device_put(state, shardings)
+        step = jax.jit(run_step, in_shardings=(shardings, replicated(params, mesh)),
+                       out_shardings=(shardings, replicated(jax.eval_shape(run_step, state, params)[1], mesh)))
+    step = step.lower(state, params).compile()
     evaluator = make_evaluator(task, config, termination.eval_episodes)
     candidates_shape = jax.ShapeDtypeStruct((TARGET_CANDIDATES + 1, config.num_params), jnp.float32)
     evaluator = evaluator.lower(key_eval, candidates_shape).compile()

@@ -1,0 +1,37 @@
+"""Placing a run on several devices: the population axis is sharded, everything else replicated.
+
+On a CPU, XLA runs one device's loop on about one core, so the CLI exposes one CPU device per core
+(`--xla_force_host_platform_device_count`) and the population is split over them; on GPUs/TPUs the same mesh spans
+the accelerators. Several hosts run the same program after `jax.distributed.initialize()`, and `jax.devices()`
+then lists every host's devices.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from evojax_rl.rollout import POP_AXIS
+
+
+def default_mesh(pop_size: int) -> Optional[Mesh]:
+    """A 1-D mesh over all devices when there are several and they divide `pop_size`, else None."""
+    devices = jax.devices()
+    if len(devices) < 2 or pop_size % len(devices):
+        return None
+    return Mesh(np.array(devices), (POP_AXIS,))
+
+
+def state_shardings(state, pop_size: int, mesh: Mesh):
+    """Shardings for a GAState-like pytree: leaves whose first axis is the population are split, the rest
+    replicated."""
+    split, replicated = NamedSharding(mesh, PartitionSpec(POP_AXIS)), NamedSharding(mesh, PartitionSpec())
+    return jax.tree.map(lambda x: split if x.ndim and x.shape[0] == pop_size else replicated, state)
+
+
+def replicated(tree, mesh: Mesh):
+    """The replicated sharding for every leaf of `tree`."""
+    return jax.tree.map(lambda _: NamedSharding(mesh, PartitionSpec()), tree)

@@ -1,0 +1,64 @@
+"""The GA's state machine: elites, determinism, scan == Python loop, vmap over GAParams."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from evojax_rl import ga
+from evojax_rl.policy import PolicySpec
+
+ENV = envs.make("CartPole-v1")
+CONFIG = ga.GAConfig(policy=PolicySpec(4, (8,), 2, True), pop_size=64, generations=10, elites=4,
+                     mutation="gaussian", immigrant_decay="gaussian", sharing=True, frontier=True)
+PARAMS = ga.GAParams(immigrant_p_init=0.3, frontier_weight=1.0)
+TASK = ga.Task(ENV)
+
+
+def _step(state, params=PARAMS):
+    return ga.step(state, CONFIG, params, TASK)
+
+
+def test_elites_come_through_bit_identical(key):
+    state = ga.init(key, CONFIG, PARAMS)
+    fitness = jax.random.normal(jax.random.key(1), (CONFIG.pop_size,))
+    new = jax.jit(lambda s, f: ga.tell(s, f, CONFIG, PARAMS))(state, fitness)
+    order = np.argsort(-np.asarray(fitness))[: CONFIG.elites]
+    np.testing.assert_array_equal(np.asarray(new.population[: CONFIG.elites]), np.asarray(state.population)[order])
+    assert int(new.generation) == 1
+    assert float(new.best_fitness) == float(jnp.max(fitness))
+
+
+def test_scan_of_ten_generations_equals_a_python_loop(key):
+    state = ga.init(key, CONFIG, PARAMS)
+    scanned, metrics = jax.jit(lambda s: jax.lax.scan(lambda c, _: _step(c), s, None, length=10))(state)
+    looped, step = state, jax.jit(_step)
+    history = []
+    for _ in range(10):
+        looped, m = step(looped)
+        history.append(m["best"])
+    for a, b in zip(jax.tree.leaves(scanned), jax.tree.leaves(looped)):
+        if jnp.issubdtype(a.dtype, jax.dtypes.prng_key):
+            a, b = jax.random.key_data(a), jax.random.key_data(b)
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(np.asarray(metrics["best"]), np.asarray(history))
+    assert int(scanned.generation) == 10 and ga.total_steps(scanned.env_steps) > 0
+
+
+def test_vmap_over_params_runs_a_sweep(key):
+    params = jax.tree.map(lambda x: jnp.stack([jnp.float32(x)] * 3), PARAMS)
+    params = params.replace(mutation_rate=jnp.array([0.05, 0.1, 0.2]), immigrant_p_init=jnp.array([0.0, 0.2, 0.5]))
+    states = jax.vmap(lambda k: ga.init(k, CONFIG, PARAMS))(jax.random.split(key, 3))
+    new, metrics = jax.jit(jax.vmap(_step))(states, params)
+    assert metrics["best"].shape == (3,)
+    np.testing.assert_allclose(np.asarray(metrics["immigrant_p"]), [0.0, 0.2, 0.5], rtol=1e-6)
+    assert not np.array_equal(np.asarray(new.population[0]), np.asarray(new.population[2]))
+
+
+def test_env_step_counter_counts_real_steps(key):
+    state = ga.init(key, CONFIG, PARAMS)
+    new, metrics = jax.jit(_step)(state)
+    assert ga.total_steps(new.env_steps) == int(metrics["real_steps"])
+    assert int(metrics["real_steps"]) < int(metrics["computed_steps"])
+    counter = ga.add_steps(jnp.array([0, 2**30 - 5], jnp.int32), jnp.int32(10))
+    assert ga.total_steps(counter) == 2**30 + 5
