@@ -32,7 +32,7 @@ class NumpyPolicy:
         self.activation = NUMPY_ACTIVATIONS[spec.activation]
 
     def __call__(self, obs: np.ndarray):
-        x = np.asarray(obs, np.float32)
+        x = self.spec.normalize(np.asarray(obs, np.float32))
         for i, (w, b) in enumerate(self.layers):
             x = x @ w + b
             if i < len(self.layers) - 1:

@@ -8,7 +8,9 @@ between that tensor and the network's layers.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Union
+from typing import Callable, Optional, Union
+
+import numpy as np
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +36,9 @@ class PolicySpec:
       discrete: True: action = argmax of the logits (int32). False: action = low + (tanh(out) + 1) / 2 * (high - low).
       action_low, action_high: the continuous action's bounds (unused for discrete).
       activation: a key of `ACTIVATIONS` for the hidden layers.
+      obs_low, obs_high: optional `[obs_size]` typical range of each observation entry; when given, the network
+        sees `(obs - mid) / half_width` instead of raw observations, so every input is O(1) whatever its units
+        (MountainCar's velocity is ~0.07: raw, it needs weights ~100x larger than the position's).
     """
 
     obs_size: int
@@ -43,6 +48,8 @@ class PolicySpec:
     action_low: float = -1.0
     action_high: float = 1.0
     activation: str = "tanh"
+    obs_low: Optional[tuple[float, ...]] = None
+    obs_high: Optional[tuple[float, ...]] = None
 
     def __post_init__(self):
         if self.activation not in ACTIVATIONS:
@@ -60,11 +67,25 @@ class PolicySpec:
         return sum(fan_in * fan_out + fan_out for fan_in, fan_out in zip(sizes[:-1], sizes[1:]))
 
     def to_dict(self) -> dict:
-        return {**dataclasses.asdict(self), "hidden": list(self.hidden)}
+        return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "PolicySpec":
-        return cls(**{**d, "hidden": tuple(d["hidden"])})
+        tuples = {k: tuple(d[k]) for k in ("hidden", "obs_low", "obs_high") if d.get(k) is not None}
+        return cls(**{**d, **tuples})
+
+    def normalize(self, obs):
+        """`obs [..., obs_size]` mapped to O(1) inputs (identity without `obs_low/obs_high`); jnp or NumPy."""
+        if self.obs_low is None:
+            return obs
+        mid = [(lo + hi) / 2 for lo, hi in zip(self.obs_low, self.obs_high)]
+        half = [(hi - lo) / 2 for lo, hi in zip(self.obs_low, self.obs_high)]
+        return (obs - _float32(obs, mid)) / _float32(obs, half)
+
+
+def _float32(like, values):
+    """`values` as a float32 array of the same library (jnp or NumPy) as `like`."""
+    return np.asarray(values, np.float32) if isinstance(like, np.ndarray) else jnp.asarray(values, jnp.float32)
 
 
 Layers = list[tuple[jax.Array, jax.Array]]
@@ -97,7 +118,7 @@ def apply(spec: PolicySpec, layers: Layers, obs: jax.Array) -> jax.Array:
       `[pop, batch]` int32 actions (discrete) or `[pop, batch, action_size]` float32 actions (continuous).
     """
     act = ACTIVATIONS[spec.activation]
-    x = obs
+    x = spec.normalize(obs)
     for i, (w, b) in enumerate(layers):
         x = jnp.einsum("pbi,pio->pbo", x, w) + b[:, None, :]
         if i < len(layers) - 1:

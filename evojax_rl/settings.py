@@ -55,6 +55,7 @@ FIELDS: dict[str, tuple[Any, type, str]] = {
     "policy.hidden": ([16], list, "hidden layer widths"),
     "policy.activation": ("tanh", str, "hidden activation"),
     "policy.init_scale": (1.0, float, "random agents draw genes from U(-s, s)"),
+    "policy.normalize_obs": (True, bool, "scale observations by the env's typical ranges"),
     "selection.kind": ("tournament", str, "truncation | tournament | roulette"),
     "selection.size": (64, int, "truncation's breeding pool"),
     "selection.tournament_size": (4, int, "contestants per tournament"),
@@ -212,6 +213,8 @@ def build(settings: dict[str, Any], env: Env) -> tuple[GAConfig, GAParams, Termi
         action_low=0.0 if env.discrete else space.low,
         action_high=0.0 if env.discrete else space.high,
         activation=s["policy.activation"],
+        obs_low=tuple(env.obs_low) if s["policy.normalize_obs"] else None,
+        obs_high=tuple(env.obs_high) if s["policy.normalize_obs"] else None,
     )
     config = GAConfig(
         policy=policy,
