@@ -1,4 +1,4 @@
-"""`evojax-rl` command line: run | eval | envs | presets.
+"""`evojax-rl` command line: run | eval | experiment | envs | presets.
 
 Every error in the user's input ends the command with one line on stderr (`evojax-rl: error: ...`, naming the
 field, the value and what is allowed) and exit status 2, before anything in a run folder is touched.
@@ -62,6 +62,14 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--gym", action="store_true", help="also evaluate in Gymnasium's own env")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+
+    ex = sub.add_parser("experiment", help="rerun one of the paper's studies (or `list`)")
+    ex.add_argument("name", metavar="NAME", help="a study name, `all`, or `list`")
+    ex.add_argument("--seeds", type=int, default=5)
+    ex.add_argument("--out", type=Path, default=Path("docs/experiments"), metavar="DIR")
+    ex.add_argument("--env", metavar="ENV_ID", help="run the study on another env than the paper's")
+    ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
+                    help="override a setting for every variant (repeatable)")
 
     sub.add_parser("envs", help="list the environments")
     sub.add_parser("presets", help="list the presets")
@@ -187,6 +195,44 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_experiment(args) -> int:
+    from evojax_rl import settings
+    from evojax_rl.experiments import STUDIES
+
+    if args.name == "list":
+        for study in STUDIES.values():
+            print(f"{study.name:14s} {study.figure:10s} {study.env_id:16s} {len(study.variants)} variants")
+        return 0
+    names = list(STUDIES) if args.name == "all" else [args.name]
+    try:
+        for name in names:
+            if name not in STUDIES:
+                raise ValueError(f"NAME: unknown study {name!r}; allowed: list, all, {', '.join(STUDIES)}")
+        if args.seeds < 1:
+            raise ValueError(f"--seeds: {args.seeds} is out of range; allowed: >= 1")
+        overrides = dict(settings.parse_assignment(text) for text in args.assignments)
+        if args.env:
+            import envs
+
+            envs.make(args.env)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    from evojax_rl.experiments import report, runner
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        study = STUDIES[name]
+        result = runner.run_study(study, args.seeds, args.env, overrides)
+        report.write_csv(args.out / f"{name}.csv", result)
+        report.write_plot(args.out / f"{name}.png", study, result)
+        report.write_summary(args.out / f"{name}.md", study, result, args.seeds)
+        panels, rows = report.summary_table(study, result)
+        best = max(rows, key=lambda row: row[1][0][0])
+        print(f"{name}: {len(rows)} variants x {args.seeds} seeds on {result['env_id']} in {result['seconds']:.0f} s; "
+              f"highest final {panels[0]}: {best[0]} ({best[1][0][0]:.3g}); {args.out / name}.md")
+    return 0
+
+
 def cmd_envs(args) -> int:
     import envs
 
@@ -208,10 +254,11 @@ def cmd_presets(args) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    commands = {"run": cmd_run, "eval": cmd_eval, "envs": cmd_envs, "presets": cmd_presets}
+    commands = {"run": cmd_run, "eval": cmd_eval, "experiment": cmd_experiment, "envs": cmd_envs,
+                "presets": cmd_presets}
     try:
         args = _parser().parse_args(argv)
-        if args.command in ("run", "eval"):
+        if args.command in ("run", "eval", "experiment"):
             _use_all_cpu_cores()
         return commands[args.command](args)
     except UsageError as err:

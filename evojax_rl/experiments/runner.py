@@ -1,0 +1,66 @@
+"""Runs a study: every variant x seed, whole runs compiled as `jax.lax.scan` over generations.
+
+Variants whose static `GAConfig` is equal differ only in `GAParams`; they and all seeds run as one `jax.vmap`
+batch (many GA runs in one program). Returns per-generation series `[variants, seeds, generations]`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from evojax_rl import ga, settings
+from evojax_rl.experiments.studies import Study
+
+
+def _whole_run(config: ga.GAConfig, task: ga.Task, generations: int):
+    """`(key, params) -> per-generation series` for one run, with no Python in the loop."""
+
+    def run(key, params):
+        state = ga.init(key, config, params)
+
+        def body(state, _):
+            state, metrics = ga.step(state, config, params, task)
+            return state, dict(best=metrics["best"], mean=metrics["mean"], variance=metrics["std"] ** 2,
+                               frontier_low=state.frontier_low, frontier_high=state.frontier_high)
+
+        return jax.lax.scan(body, state, None, length=generations)[1]
+
+    return run
+
+
+def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides: Optional[dict] = None) -> dict:
+    """Runs `study` (optionally on another env, with extra overrides for every variant).
+
+    Returns `{"labels": [...], "series": {name: [variants, seeds, generations] array}, "seconds": float}`.
+    """
+    env_id = env_id or study.env_id
+    env = envs.make(env_id)
+    built = []
+    for label, variant in study.variants.items():
+        resolved = settings.resolve(env_id, preset="paper", overrides={**study.base, **variant, **(overrides or {})})
+        config, params, _ = settings.build(resolved, env)
+        built.append((label, config, params, resolved["seed"]))
+    groups: dict[ga.GAConfig, list[int]] = {}
+    for i, (_, config, _, _) in enumerate(built):
+        groups.setdefault(config, []).append(i)
+
+    task = ga.Task(env)
+    results: list[Optional[dict]] = [None] * len(built)
+    start = time.perf_counter()
+    for config, members in groups.items():
+        params = jax.tree.map(lambda *xs: jnp.repeat(jnp.asarray(xs, jnp.float32), seeds),
+                              *[built[i][2] for i in members])
+        keys = jnp.tile(jax.random.split(jax.random.key(built[members[0]][3]), seeds), (len(members),))
+        run = jax.jit(jax.vmap(_whole_run(config, task, config.generations)))
+        out = jax.device_get(run(keys, params))
+        for j, i in enumerate(members):
+            results[i] = {k: np.asarray(v[j * seeds:(j + 1) * seeds]) for k, v in out.items()}
+    series = {k: np.stack([r[k] for r in results]) for k in results[0]}
+    return {"labels": [b[0] for b in built], "series": series, "seconds": time.perf_counter() - start,
+            "env_id": env_id}

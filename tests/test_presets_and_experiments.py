@@ -1,0 +1,59 @@
+"""Presets load, validate and run; experiment commands run end to end and write their results."""
+
+import csv
+
+import pytest
+
+import envs
+from evojax_rl import settings, trainer
+from evojax_rl.cli import main
+from evojax_rl.experiments import STUDIES
+
+ENVS = ["CartPole-v1", "MountainCar-v0"]
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+@pytest.mark.parametrize("preset", sorted(settings.presets()))
+def test_preset_loads_validates_and_runs(env_id, preset):
+    env = envs.make(env_id)
+    resolved = settings.resolve(env_id, preset=preset, overrides={"generations": 2, "pop": 20, "elites": 2,
+                                                                  "selection.size": 4, "episodes": 1,
+                                                                  "termination.target": None})
+    config, params, termination = settings.build(resolved, env)
+    result = trainer.evolve(env, config, params, termination, mesh=None)
+    assert len(result.history) == 2 and result.env_steps > 0
+
+
+def test_paper_preset_is_the_papers_algorithm():
+    s = settings.resolve("MountainCar-v0", preset="paper")
+    assert s["pop"] == 50 and s["elites"] > 0
+    assert (s["crossover.kind"], s["crossover.rate"]) == ("random", 0.7)
+    assert (s["mutation.kind"], s["mutation.rate"]) == ("random_reset+swap", 0.2)
+    assert (s["immigrants.decay"], s["immigrants.p_init"]) == ("gaussian", 0.5)
+    assert s["sharing.enabled"] and s["frontier.enabled"]
+    assert not settings.resolve("CartPole-v1", preset="paper")["frontier.enabled"]
+
+
+def test_every_study_resolves_on_its_env():
+    for study in STUDIES.values():
+        for variant in study.variants.values():
+            resolved = settings.resolve(study.env_id, preset="paper", overrides={**study.base, **variant})
+            settings.build(resolved, envs.make(study.env_id))
+
+
+def test_experiment_command_writes_csv_png_and_summary(tmp_path, capsys):
+    argv = ["experiment", "mutation-rate", "--env", "CartPole-v1", "--seeds", "2", "--out", str(tmp_path),
+            "--set", "generations=3", "--set", "pop=16", "--set", "elites=2", "--set", "selection.size=4"]
+    assert main(argv) == 0
+    rows = list(csv.DictReader(open(tmp_path / "mutation-rate.csv")))
+    assert len(rows) == 4 * 2 * 3  # variants x seeds x generations
+    assert {r["variant"] for r in rows} == set(STUDIES["mutation-rate"].variants)
+    assert (tmp_path / "mutation-rate.png").stat().st_size > 1000
+    summary = (tmp_path / "mutation-rate.md").read_text()
+    assert "paper's claim" in summary and "p_m 0.2" in summary
+    assert "mutation-rate: 4 variants x 2 seeds" in capsys.readouterr().out
+
+
+def test_experiment_bad_name_is_one_line(capsys):
+    assert main(["experiment", "nope"]) == 2
+    assert "NAME" in capsys.readouterr().err
