@@ -40,6 +40,37 @@ class Shape:
     friction: float
 
 
+@chex.dataclass(frozen=True)
+class ShapeData:
+    """A `Shape` as float32 arrays padded to 6 vertices, so one traced function can serve hull and legs
+    (`jax.vmap` over bodies). The padding repeats vertex 0 and the last normal; `count` is the true count."""
+
+    inv_mass: jax.Array
+    inv_i: jax.Array
+    local_center: tuple
+    vertices: tuple
+    normals: tuple
+    centroid: tuple
+    friction: jax.Array
+    count: jax.Array
+
+
+def shape_data(shapes) -> ShapeData:
+    """Stacks Python `Shape`s into a `ShapeData` with a leading axis of len(shapes)."""
+    f = lambda xs: jnp.array(xs, jnp.float32)  # noqa: E731
+    verts = [tuple(s.vertices) + (s.vertices[0],) * (6 - len(s.vertices)) for s in shapes]
+    norms = [tuple(s.normals) + (s.normals[-1],) * (6 - len(s.normals)) for s in shapes]
+    pairs = lambda rows: tuple((f([r[i][0] for r in rows]), f([r[i][1] for r in rows])) for i in range(6))  # noqa
+    return ShapeData(
+        inv_mass=f([s.inv_mass for s in shapes]), inv_i=f([s.inv_i for s in shapes]),
+        local_center=(f([s.local_center[0] for s in shapes]), f([s.local_center[1] for s in shapes])),
+        vertices=pairs(verts), normals=pairs(norms),
+        centroid=(f([s.centroid[0] for s in shapes]), f([s.centroid[1] for s in shapes])),
+        friction=f([s.friction for s in shapes]),
+        count=jnp.array([len(s.vertices) for s in shapes], jnp.int32),
+    )
+
+
 HULL = Shape(inv_mass=g.HULL_INV_MASS, inv_i=g.HULL_INV_I, local_center=g.HULL_LOCAL_CENTER,
              vertices=g.HULL_VERTICES, normals=g.HULL_NORMALS, centroid=g.HULL_CENTROID,
              friction=g.HULL_FRICTION)
@@ -50,7 +81,7 @@ LEG = Shape(inv_mass=g.LEG_INV_MASS, inv_i=g.LEG_INV_I, local_center=(0.0, 0.0),
 def origin(x, y, cos, sin, shape: Shape):
     """Body origin from the centre of mass: p = c - R(a) * local_center, in Box2D's operation order."""
     lx, ly = shape.local_center
-    if lx == 0.0 and ly == 0.0:
+    if isinstance(lx, float) and lx == 0.0 and ly == 0.0:
         return x, y
     return x - (cos * lx - sin * ly), y - (sin * lx + cos * ly)
 

@@ -78,10 +78,12 @@ def _clip(v0, v1, id0, id1, nx, ny, offset, vertex_index_a):
     return count, first, second, first_id, second_id
 
 
-def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid) -> Manifold:
+def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid, count=None) -> Manifold:
     """The manifold between edge v1->v2 (world points) and a polygon with body origin (px, py) and rotation
-    (cos, sin); `vertices`, `normals`, `centroid` are Python constants in the body frame."""
+    (cos, sin); `vertices`, `normals`, `centroid` in the body frame. `count` (traced int) is the true vertex
+    count of a padded polygon (`body.ShapeData`); None means all vertices are real."""
     n = len(vertices)
+    count = n if count is None else count
     vs = [(cos * x - sin * y + px, sin * x + cos * y + py) for x, y in vertices]
     ns = [(cos * x - sin * y, sin * x + cos * y) for x, y in normals]
     cx = cos * centroid[0] - sin * centroid[1] + px
@@ -101,6 +103,7 @@ def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid) 
     poly_sep, poly_index, separated = -jnp.inf, jnp.int32(0), edge_sep > _RADIUS
     for i, ((x, y), (mx, my)) in enumerate(zip(vs, ns)):
         s = jnp.minimum(-mx * (x - v1[0]) - my * (y - v1[1]), -mx * (x - v2[0]) - my * (y - v2[1]))
+        s = jnp.where(i < count, s, -jnp.inf)
         separated = separated | (s > _RADIUS)
         better = s > poly_sep
         poly_index = jnp.where(better, i, poly_index)
@@ -110,10 +113,10 @@ def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid) 
     # Edge as reference face: the incident face is the polygon face most anti-parallel to the edge normal.
     best, best_value = jnp.int32(0), nx * ns[0][0] + ny * ns[0][1]
     for i in range(1, n):
-        value = nx * ns[i][0] + ny * ns[i][1]
+        value = jnp.where(i < count, nx * ns[i][0] + ny * ns[i][1], jnp.inf)
         best = jnp.where(value < best_value, i, best)
         best_value = jnp.minimum(value, best_value)
-    i2 = jnp.where(best + 1 < n, best + 1, 0)
+    i2 = jnp.where(best + 1 < count, best + 1, 0)
     xs, ys = [v[0] for v in vs], [v[1] for v in vs]
     a_ie0, a_ie1 = (_pick(best, xs), _pick(best, ys)), (_pick(i2, xs), _pick(i2, ys))
     a_rv1 = tuple(jnp.where(front, a, b) for a, b in zip(v1, v2))
@@ -121,7 +124,7 @@ def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid) 
     a_i1, a_i2 = jnp.where(front, 0, 1), jnp.where(front, 1, 0)
 
     # Polygon face as reference: the incident segment is the edge itself.
-    j2 = jnp.where(poly_index + 1 < n, poly_index + 1, 0)
+    j2 = jnp.where(poly_index + 1 < count, poly_index + 1, 0)
     b_rv1 = (_pick(poly_index, xs), _pick(poly_index, ys))
     b_rv2 = (_pick(j2, xs), _pick(j2, ys))
     b_rn = (_pick(poly_index, [m[0] for m in ns]), _pick(poly_index, [m[1] for m in ns]))

@@ -154,8 +154,9 @@ def solve_velocity(c: Constraint, friction: float, imp, vx, vy, w, shape: Shape)
     return (new1, new2, t1, t2), vx, vy, w
 
 
-def solve_position(m: Manifold, x, y, a, shape: Shape):
-    """One NGS position pass over the manifold's points; returns (x, y, a, min_separation)."""
+def solve_position(m: Manifold, x, y, a, shape: Shape, baumgarte: float = g.BAUMGARTE):
+    """One NGS position pass over the manifold's points; returns (x, y, a, min_separation). The TOI sub-step
+    uses a stiffer `baumgarte`."""
     min_sep = jnp.zeros_like(x)
     for j, (lx, ly) in enumerate(((m.p1x, m.p1y), (m.p2x, m.p2y))):
         cos, sin = jnp.cos(a), jnp.sin(a)
@@ -169,7 +170,7 @@ def solve_position(m: Manifold, x, y, a, shape: Shape):
         sep = (clip_x - plane_x) * nx + (clip_y - plane_y) * ny - _R - _R
         nx, ny = jnp.where(m.face_a, nx, -nx), jnp.where(m.face_a, ny, -ny)
         rx, ry = clip_x - x, clip_y - y
-        cc = jnp.clip(g.BAUMGARTE * (sep + g.LINEAR_SLOP), -g.MAX_LINEAR_CORRECTION, 0.0)
+        cc = jnp.clip(baumgarte * (sep + g.LINEAR_SLOP), -g.MAX_LINEAR_CORRECTION, 0.0)
         rn = _cross(rx, ry, nx, ny)
         k = shape.inv_mass + shape.inv_i * rn * rn
         impulse = -cc / k

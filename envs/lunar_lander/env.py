@@ -153,9 +153,16 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
     game_over = state.game_over | jnp.any(begin[0:2])
 
     joints = tuple(tuple(state.joint_impulse[k, i] for i in range(4)) for k in range(2))
+    start = bodies
     bodies, contacts, joints, solved = solver.solve(
         bodies, manifolds, contacts, joints, (force[0] + wind, force[1]), torque, params.gravity,
         params.velocity_iterations, params.position_iterations)
+    bodies, contacts, begin, end = solver.solve_toi(start, bodies, contacts, state.terrain_y,
+                                                    params.velocity_iterations)
+    leg_contact = jnp.stack([
+        _update_flags(leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
+        for k in range(2)])
+    game_over = game_over | jnp.any(begin[0:2])
 
     quiet = jnp.stack([(b.w * b.w <= params.angular_sleep_tolerance ** 2)
                        & (b.vx * b.vx + b.vy * b.vy <= params.linear_sleep_tolerance ** 2) for b in bodies])
@@ -223,7 +230,7 @@ def discrete_powers(action):
     """(main, side_dir, side) engine settings of a discrete action 0..3."""
     main = jnp.where(action == 2, 1.0, 0.0)
     side = jnp.where((action == 1) | (action == 3), 1.0, 0.0)
-    return main, (action - 2).astype(jnp.float32), side
+    return main, (jnp.asarray(action) - 2).astype(jnp.float32), side
 
 
 def continuous_powers(action):

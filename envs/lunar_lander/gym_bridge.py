@@ -98,8 +98,95 @@ def state_from_gym(env, sleep_time=(0.0, 0.0, 0.0), time: int = 0):
     return State(
         hull=hull, leg0=leg0, leg1=leg1, joint_impulse=jnp.asarray(joint_impulse), contacts=contacts,
         leg_contact=jnp.asarray([bool(u.legs[0].ground_contact), bool(u.legs[1].ground_contact)]),
-        game_over=jnp.bool_(bool(u.game_over)), sleep_time=jnp.asarray(sleep_time, jnp.float32),
+        game_over=jnp.bool_(bool(u.game_over)), sleep_time=jnp.array(np.array(sleep_time, np.float32, copy=True)),
         awake=jnp.bool_(bool(u.lander.awake)),
         prev_shaping=jnp.float32(u.prev_shaping if u.prev_shaping is not None else 0.0),
         terrain_y=jnp.asarray(terrain_y), wind_idx=jnp.int32(wind), torque_idx=jnp.int32(torque),
         time=jnp.int32(time))
+
+
+def gym_episode(seed: int, continuous: bool = False, enable_wind: bool = False):
+    """Gymnasium's own heuristic episode: (return, length, outcome code as in `replay`)."""
+    import gymnasium as gym
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+
+    env = gym.make("LunarLanderContinuous-v3" if continuous else "LunarLander-v3", enable_wind=enable_wind)
+    obs, _ = env.reset(seed=seed)
+    ret, length = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, _ = env.step(heuristic(env, obs))
+        ret += reward
+        length += 1
+        if terminated or truncated:
+            break
+    u = env.unwrapped
+    if not terminated:
+        code = 3
+    elif not u.lander.awake:
+        code = 0
+    else:
+        code = 1 if u.game_over else 2
+    env.close()
+    return ret, length, code
+
+
+class _Recorder:
+    """Stands in for Gymnasium's `np_random`, logging every `uniform` draw (step() makes exactly two)."""
+
+    def __init__(self, rng):
+        self.rng, self.log = rng, []
+
+    def uniform(self, *args, **kwargs):
+        value = self.rng.uniform(*args, **kwargs)
+        self.log.append(value)
+        return value
+
+    def __getattr__(self, name):
+        return getattr(self.rng, name)
+
+
+def _quiet(body) -> bool:
+    """Box2D's sleep test on one body (float32, as b2Island::Solve does it)."""
+    f = np.float32
+    vx, vy, w = f(body.linearVelocity[0]), f(body.linearVelocity[1]), f(body.angularVelocity)
+    return bool(w * w <= f(2.0 / 180.0 * np.pi) ** 2 and vx * vx + vy * vy <= f(0.01) ** 2)
+
+
+def collect_transitions(seeds, policy: str, continuous: bool = False, enable_wind: bool = False,
+                        every: int = 1, rng_seed: int = 0):
+    """Gymnasium states along episodes of `policy` ("heuristic" or "random"), one every `every` steps.
+
+    Returns a list of (state, action, dispersion `[2]`, next obs, reward, terminated): the JAX state built from
+    Gymnasium before the step, the action and dispersion draws Gymnasium used, and what Gymnasium returned.
+    """
+    import gymnasium as gym
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+
+    env = gym.make("LunarLanderContinuous-v3" if continuous else "LunarLander-v3", enable_wind=enable_wind)
+    rng = np.random.default_rng(rng_seed)
+    out = []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        u = env.unwrapped
+        recorder = _Recorder(u.np_random)
+        u.np_random = recorder
+        sleep_time = np.zeros(3, np.float32)
+        t = 0
+        while True:
+            if policy == "heuristic":
+                action = heuristic(env, obs)
+            else:
+                action = rng.uniform(-1, 1, 2).astype(np.float32) if continuous else int(rng.integers(4))
+            state = state_from_gym(env, sleep_time, t) if t % every == 0 else None
+            n = len(recorder.log)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            if state is not None:
+                out.append((state, action, (np.array(recorder.log[n:n + 2]) / g.SCALE).astype(np.float32),
+                            obs, reward, terminated))
+            for i, body in enumerate((u.lander, u.legs[0], u.legs[1])):
+                sleep_time[i] = sleep_time[i] + np.float32(g.DT) if _quiet(body) else np.float32(0.0)
+            t += 1
+            if terminated or truncated:
+                break
+    env.close()
+    return out

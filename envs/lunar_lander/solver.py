@@ -10,7 +10,7 @@ left out. Order of operations, as in Box2D:
    legs[0], then contacts of legs[1], hull, legs[0]); integrate positions with Box2D's clamps; position iterations
    (contacts then joints) with Box2D's early exit; sleep bookkeeping.
 
-Continuous collision (TOI sub-stepping) is not modelled: see the package docstring for its measured effect.
+3. Continuous collision per body (`toi`), after the discrete solve.
 Loops over iterations are `lax.fori_loop` / `lax.while_loop`; everything inside is per-agent scalar arithmetic.
 """
 
@@ -20,8 +20,8 @@ import chex
 import jax
 import jax.numpy as jnp
 
-from envs.lunar_lander import contact, geometry as g, joint
-from envs.lunar_lander.body import HULL, LEG, Body, origin
+from envs.lunar_lander import contact, geometry as g, joint, toi
+from envs.lunar_lander.body import HULL, LEG, Body, origin, shape_data
 from envs.lunar_lander.collision import Manifold, collide_edge_polygon
 
 SHAPES = (HULL, LEG, LEG)  # body order: hull, legs[0], legs[1]
@@ -75,17 +75,21 @@ def collide(bodies, old: Contacts, terrain_y):
     `terrain_y` is `[11]` float32, the terrain vertex heights at x = 0, 2, ..., 20 m. `end[s]` flags old slot s,
     `begin[s]` new slot s.
     """
-    manifolds, edges = [], []
+    poses, edges = [], []
     for b, (body, shape) in enumerate(zip(bodies, SHAPES)):
         cos, sin = jnp.cos(body.a), jnp.sin(body.a)
         k, ox, oy = _first_edge(body, cos, sin, shape)
         for j in range(2):
-            e = k + j
-            v1 = (_edge_x(e), terrain_y[e])
-            v2 = (_edge_x(e + 1), terrain_y[e + 1])
-            manifolds.append(collide_edge_polygon(v1, v2, ox, oy, cos, sin, shape.vertices, shape.normals,
-                                                  shape.centroid))
-            edges.append(e)
+            poses.append((ox, oy, cos, sin))
+            edges.append(k + j)
+    ends = _edge_ends(jnp.stack(edges), terrain_y)
+
+    # One trace for all 6 slots (vmap over slots, shapes padded): keeps the compiled program small.
+    shapes = shape_data([SHAPES[s // 2] for s in range(6)])
+    fn = lambda v1, v2, pose, sh: collide_edge_polygon(v1, v2, *pose, sh.vertices, sh.normals,  # noqa: E731
+                                                       sh.centroid, sh.count)
+    stacked = tuple(jnp.stack([p[i] for p in poses]) for i in range(4))
+    manifolds = _unstack(jax.vmap(fn)(ends[0], ends[1], stacked, shapes), 6)
 
     fields = {f: [] for f in ("n1", "n2", "t1", "t2")}
     begin, touching_new = [], []
@@ -208,3 +212,38 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
                                         (jnp.int32(0), jnp.bool_(False), tuple(pos)))
     bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))
     return bodies, contacts, jimps, solved
+
+
+def _edge_ends(e, terrain_y):
+    return (_edge_x(e), terrain_y[e]), (_edge_x(e + 1), terrain_y[e + 1])
+
+
+def _stack(*trees):
+    return jax.tree.map(lambda *x: jnp.stack(x), *trees)
+
+
+def _unstack(tree, n):
+    return [jax.tree.map(lambda x: x[i], tree) for i in range(n)]
+
+
+def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations):
+    """Continuous collision for each body (`toi.resolve`, one trace for both legs): returns (bodies, contacts,
+    begin [6], end [6]) with the events of slot 2 * body + j."""
+    names = ("count", "id1", "id2", "n1", "n2", "t1", "t2")
+    edges = _edge_ends(contacts.edge, terrain_y)
+    slot_edges = lambda s: tuple(tuple(c[s] for c in v) for v in edges)  # noqa: E731
+
+    old = contacts.replace(**{f: getattr(contacts, f).reshape(3, 2) for f in ("edge",) + names})
+    e = tuple(tuple(tuple(c.reshape(3, 2)[:, j] for c in v) for v in edges) for j in range(2))
+    fn = lambda s0, s1, sh, o, ee: toi.resolve(s0, s1, sh, o, ee, velocity_iterations)  # noqa: E731
+    res = jax.vmap(fn)(_stack(*start), _stack(*end), shape_data(SHAPES), old, e)
+    bodies = tuple(_unstack(res[0], 3))
+    slot_values = {}
+    for f in names:
+        old_f = getattr(contacts, f)
+        slot_values[f] = jnp.stack([
+            jnp.where(res[1][s % 2][2][s // 2], getattr(res[1][s % 2][0], f)[s // 2] if f in ("count", "id1", "id2")
+                      else res[1][s % 2][1][("n1", "n2", "t1", "t2").index(f)][s // 2], old_f[s])
+            for s in range(6)])
+    begin, ended = res[2].reshape(-1), res[3].reshape(-1)
+    return bodies, contacts.replace(**slot_values), begin, ended
