@@ -3,8 +3,9 @@
 Agents whose episode has ended keep being stepped (shapes stay static) but are masked: they add no reward, no
 length and no observation extremes. The population is split into chunks of `chunk` agents evaluated one after
 another, so memory is bounded by the chunk; each chunk's time loop is a `lax.while_loop` that exits as soon as all
-of its episodes are done. No per-step state is kept. On several devices (`mesh`), each device evaluates its shard
-of the population with its own chunks and early exit (`jax.shard_map`).
+of its episodes are done, and once few episodes are still running it moves them into a smaller buffer
+(compaction), so the masked lanes stop costing steps. No per-step state is kept. On several devices (`mesh`), each
+device evaluates its shard of the population with its own chunks and early exit (`jax.shard_map`).
 """
 
 from __future__ import annotations
@@ -54,32 +55,29 @@ def _episode_keys(key: jax.Array, agents: int, episodes: int, common: bool) -> j
     return jax.random.split(key, agents * episodes).reshape(agents, episodes)
 
 
-def _rollout_chunk(key, genomes, *, env: Env, env_params, spec: PolicySpec, episodes: int, horizon, common: bool,
-                   shaping: Optional[Shaping]):
-    """Runs `genomes [C, D]` for `episodes` each; returns per-agent sums over episodes and the steps computed."""
-    agents = genomes.shape[0]
-    layers = unflatten(spec, genomes)
-    k_reset, k_step = jax.random.split(key)
-    reset_keys = _episode_keys(k_reset, agents, episodes, common)
-    obs, state = jax.vmap(jax.vmap(env.reset, in_axes=(0, None)), in_axes=(0, None))(reset_keys, env_params)
+def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k_step, shaping, stop_at):
+    """Steps the lanes of carry `c` (arrays `[P, B, ...]`: agent `p`'s layers drive its `B` lanes) until the
+    horizon, or until at most `stop_at` lanes are still running."""
     step = jax.vmap(jax.vmap(env.step, in_axes=(0, 0, 0, None)), in_axes=(0, 0, 0, None))
-    zeros = jnp.zeros((agents, episodes), jnp.float32)
-    carry = dict(t=jnp.int32(0), obs=obs, state=state, done=jnp.zeros((agents, episodes), bool), ret=zeros,
-                 length=jnp.zeros((agents, episodes), jnp.int32), lo=obs, hi=obs)
+    fold = jax.vmap(jax.vmap(jax.random.fold_in, in_axes=(None, 0)), in_axes=(None, 0))
+    lanes = c["done"].size
 
     def cond(c):
-        return (c["t"] < horizon) & ~jnp.all(c["done"])
+        return (c["t"] < horizon) & (jnp.sum(~c["done"]) > stop_at)
 
     def body(c):
         action = apply(spec, layers, c["obs"])
-        keys = jax.random.split(jax.random.fold_in(k_step, c["t"]), agents * episodes).reshape(agents, episodes)
+        # A lane's env key depends only on (time, lane id), so compaction does not change any episode.
+        keys = fold(jax.random.fold_in(k_step, c["t"]), c["lane"])
         obs, state, reward, terminated, truncated = step(keys, c["state"], action, env_params)
         if shaping is not None:
             reward = shaping(c["obs"], action, reward, obs)
         alive = ~c["done"]
         seen = alive[..., None]
         return dict(
+            c,
             t=c["t"] + 1,
+            computed=c["computed"] + lanes,
             obs=obs,
             state=state,
             done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
@@ -89,9 +87,52 @@ def _rollout_chunk(key, genomes, *, env: Env, env_params, spec: PolicySpec, epis
             hi=jnp.where(seen, jnp.maximum(c["hi"], obs), c["hi"]),
         )
 
-    c = jax.lax.while_loop(cond, body, carry)
+    return jax.lax.while_loop(cond, body, c)
+
+
+_SCALARS = ("t", "computed")
+
+
+def _run_compacting(c, genomes, factors: tuple[int, ...], **kwargs):
+    """Runs lanes `[P, B]` to the end; whenever at most 1/factor of them are still running, the running ones
+    are moved into a buffer `factor` times smaller and only that buffer is stepped from then on.
+
+    Early in a run most episodes end long before the slowest one (random CartPole agents: ~20 of 500 steps), so
+    without compaction most computed steps are masked. The gathers happen once per level, not per step.
+    """
+    lanes = c["done"].size
+    factors = tuple(f for f in factors if f > 1)
+    small = lanes // factors[0] if factors else 0
+    layers = unflatten(kwargs["spec"], genomes[c["agent"][:, 0]])
+    c = _step_lanes(c, layers, stop_at=small, **kwargs)
+    if small < 1:
+        return c
+    flat = {k: (v if k in _SCALARS else jax.tree.map(lambda x: x.reshape(lanes, *x.shape[2:]), v))
+            for k, v in c.items()}
+    running = jnp.argsort(flat["done"])[:small]  # stable: running lanes first
+    sub = {k: (v if k in _SCALARS else jax.tree.map(lambda x: x[running][:, None], v)) for k, v in flat.items()}
+    sub = _run_compacting(sub, genomes, factors[1:], **kwargs)
+    merged = {k: (sub[k] if k in _SCALARS else jax.tree.map(lambda full, part: full.at[running].set(part[:, 0]),
+                                                            flat[k], sub[k])) for k in flat}
+    return {k: (v if k in _SCALARS else jax.tree.map(lambda x: x.reshape(c["done"].shape + x.shape[1:]), v))
+            for k, v in merged.items()}
+
+
+def _rollout_chunk(key, genomes, *, env: Env, env_params, episodes: int, common: bool, compaction: tuple[int, ...],
+                   **kwargs):
+    """Runs `genomes [C, D]` for `episodes` each; returns per-agent sums over episodes and the steps computed."""
+    agents = genomes.shape[0]
+    k_reset, k_step = jax.random.split(key)
+    reset_keys = _episode_keys(k_reset, agents, episodes, common)
+    obs, state = jax.vmap(jax.vmap(env.reset, in_axes=(0, None)), in_axes=(0, None))(reset_keys, env_params)
+    shape = (agents, episodes)
+    carry = dict(t=jnp.int32(0), computed=jnp.int32(0), obs=obs, state=state, done=jnp.zeros(shape, bool),
+                 ret=jnp.zeros(shape, jnp.float32), length=jnp.zeros(shape, jnp.int32), lo=obs, hi=obs,
+                 lane=jnp.arange(agents * episodes).reshape(shape),
+                 agent=jnp.broadcast_to(jnp.arange(agents)[:, None], shape))
+    c = _run_compacting(carry, genomes, compaction, env=env, env_params=env_params, k_step=k_step, **kwargs)
     sums = (jnp.sum(c["ret"], 1), jnp.sum(c["length"], 1), jnp.min(c["lo"], 1), jnp.max(c["hi"], 1))
-    return sums, c["t"] * agents * episodes
+    return sums, c["computed"]
 
 
 def _evaluate_local(key, population, *, chunk: int, episodes: int, **kwargs):
@@ -129,6 +170,7 @@ def evaluate(
     common: bool = True,
     shaping: Optional[Shaping] = None,
     mesh: Optional[Mesh] = None,
+    compaction: tuple[int, ...] = (8, 8),
 ) -> RolloutStats:
     """Evaluates every agent of `population [pop, D]` on `episodes` episodes of `env`.
 
@@ -141,11 +183,14 @@ def evaluate(
       common: every agent plays the same episodes (same reset keys), which makes their returns comparable.
       shaping: optional reward-shaping hook (`Shaping`).
       mesh: a 1-D `jax.sharding.Mesh` with axis `"pop"`; `pop` must divide by its size.
+      compaction: shrink factors of the running-lane buffer (see `_run_compacting`); () turns compaction off.
+        It changes no result, only how many masked steps are computed.
     """
     env_params = env.default_params if env_params is None else env_params
     horizon = env.time_limit if horizon is None else horizon
     local = functools.partial(_evaluate_local, env=env, env_params=env_params, spec=spec, episodes=episodes,
-                              chunk=chunk, horizon=horizon, common=common, shaping=shaping)
+                              chunk=chunk, horizon=horizon, common=common, shaping=shaping,
+                              compaction=tuple(compaction))
     if mesh is None or mesh.size == 1:
         return local(key, population)
     pop = PartitionSpec(POP_AXIS)

@@ -1,0 +1,59 @@
+"""Lockstep evaluation: masking, chunking, compaction and sharding change no result."""
+
+import jax
+import numpy as np
+import pytest
+
+import envs
+from evojax_rl.policy import PolicySpec, random_genomes
+from evojax_rl.rollout import evaluate
+from evojax_rl.sharding import default_mesh
+
+FIELDS = ("returns", "lengths", "obs_min", "obs_max", "real_steps")
+
+
+def _population(env_id, n):
+    env = envs.make(env_id)
+    spec = PolicySpec(env.obs_size, (8,), env.action_space.n, True, obs_low=env.obs_low, obs_high=env.obs_high)
+    return env, spec, random_genomes(jax.random.key(0), n, spec.num_params, 1.0)
+
+
+def _same(a, b):
+    for field in FIELDS:
+        np.testing.assert_array_equal(np.asarray(getattr(a, field)), np.asarray(getattr(b, field)), err_msg=field)
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0"])
+def test_compaction_chunks_and_sharding_change_no_result(env_id):
+    env, spec, genomes = _population(env_id, 256)
+    run = lambda **kw: jax.jit(lambda k, g: evaluate(k, g, env, spec, episodes=3, **kw))(jax.random.key(1), genomes)
+    plain = run(compaction=())
+    _same(plain, run())
+    _same(plain, run(chunk=64, compaction=(4, 4)))
+    mesh = default_mesh(256)
+    assert mesh is not None and mesh.size == 2
+    _same(plain, run(mesh=mesh))
+    compacted, masked = int(run().computed_steps.sum()), int(plain.computed_steps.sum())
+    assert compacted < masked if env_id == "CartPole-v1" else compacted <= masked  # random cars all time out
+
+
+def test_returns_match_a_sequential_episode_by_episode_loop():
+    env, spec, genomes = _population("CartPole-v1", 8)
+    stats = evaluate(jax.random.key(2), genomes, env, spec, episodes=1)
+    from evojax_rl.policy import apply, unflatten
+
+    for i in range(8):
+        obs, state = env.reset(jax.random.split(jax.random.split(jax.random.key(2))[0], 1)[0], env.default_params)
+        total, steps, done = 0.0, 0, False
+        layers = unflatten(spec, genomes[i:i + 1])
+        while not done:
+            action = apply(spec, layers, obs[None, None])[0, 0]
+            obs, state, reward, terminated, truncated = env.step(None, state, action, env.default_params)
+            total, steps, done = total + float(reward), steps + 1, bool(terminated | truncated)
+        assert float(stats.returns[i]) == total and int(stats.real_steps[i]) == steps
+
+
+def test_horizon_cuts_episodes():
+    env, spec, genomes = _population("MountainCar-v0", 16)
+    stats = evaluate(jax.random.key(0), genomes, env, spec, horizon=50)
+    assert float(stats.lengths.max()) <= 50 and int(stats.computed_steps.sum()) <= 16 * 50
