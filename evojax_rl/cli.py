@@ -35,11 +35,18 @@ def _use_all_cpu_cores() -> None:
         os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {flag}={os.cpu_count() or 1}".strip()
 
 
+def _presets_epilog() -> str:
+    from evojax_rl.settings import presets
+
+    return "presets:\n" + "\n".join(f"  {name:8s} {text}" for name, text in presets().items())
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="evojax-rl", description="Neuroevolution of RL policies with a vectorised JAX GA.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    run = sub.add_parser("run", help="evolve a policy for an env", description=(
+    run = sub.add_parser("run", help="evolve a policy for an env", epilog=_presets_epilog(),
+                         formatter_class=argparse.RawDescriptionHelpFormatter, description=(
         "Evolve a policy. Settings are layered: the env's tuned preset, --preset, --config, --set, then flags."))
     run.add_argument("env_id", metavar="ENV_ID")
     run.add_argument("--pop", type=int, help="population size")
