@@ -263,10 +263,9 @@ def cmd_presets(args) -> int:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     commands = {"run": cmd_run, "eval": cmd_eval, "experiment": cmd_experiment, "envs": cmd_envs,
                 "presets": cmd_presets}
+    _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
     try:
         args = _parser().parse_args(argv)
-        if args.command in ("run", "eval", "experiment"):
-            _use_all_cpu_cores()
         return commands[args.command](args)
     except UsageError as err:
         message = str(err)
