@@ -2,7 +2,7 @@
 
 Thresholds are the issue's "done when" numbers. The default (CI) run checks a subset of seeds and states; the
 `slow` tests run the full sizes (200 seeds, >= 2000 one-step states). All checks share one compiled batch of
-`BATCH` agents, so the whole file compiles the env twice (reset, step loop).
+`BATCH` agents, so the whole file compiles the env once.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from envs.lunar_lander import env as E
 from envs.lunar_lander import gym_bridge, heuristic, replay
 
 BATCH = 128
-T_MAX = 1000
+T_MAX = 1001  # the reset step + TimeLimit's 1000 steps
 REWARD_TOL = 1e-2  # |reward_jax - reward_gym|: float32 shaping (about 1e-5 relative) on values of order 100
 
 
@@ -28,73 +28,70 @@ def _powers(action, continuous):
     return tuple(jnp.where(continuous, c, d) for c, d in zip(cont, disc))
 
 
-def _run_one(state, obs, dispersion, actions, use_heuristic, continuous, wind, n_steps):
-    """Steps one agent until it ends or `n_steps` passed; actions from Gymnasium's heuristic or `actions[t]`."""
+def _run_one(state, force, dispersion, actions, from_reset, use_heuristic, continuous, wind, n_steps):
+    """Steps one agent until it ends or `n_steps` iterations passed, reading `dispersion[t]` and `actions[t]`
+    (or Gymnasium's heuristic). With `from_reset`, iteration 0 is Gymnasium's internal reset step: no-op action,
+    the initial `force`, no reward, not counted by the time limit. One compiled function serves every check."""
     params = E.Params(enable_wind=wind)
-    zero2 = jnp.zeros((2,), jnp.float32)
 
     def cond(c):
         return (c[0] < n_steps) & ~c[1]
 
     def body(c):
         t, _, obs, state, ret, code, reward, terminated = c
+        resetting = from_reset & (t == 0)
         own = jnp.where(continuous, heuristic.continuous(obs),
                         jnp.stack([heuristic.discrete(obs).astype(jnp.float32), 0.0]))
-        action = jnp.where(use_heuristic, own, actions[t])
-        obs, state, reward, terminated = E.advance(state, *_powers(action, continuous), dispersion[t], zero2, params)
-        state = state.replace(time=state.time + 1)
+        action = jnp.where(resetting, 0.0, jnp.where(use_heuristic, own, actions[t]))
+        push = jnp.where(resetting, force, 0.0)
+        obs, state, reward, terminated = E.advance(state, *_powers(action, continuous), dispersion[t], push, params)
+        state = state.replace(time=state.time + jnp.where(resetting, 0, 1))
         truncated = state.time >= params.max_steps
-        code = jnp.where(terminated | truncated, replay.outcome(state, terminated), code)
-        return t + 1, terminated | truncated, obs, state, ret + reward, code, reward, terminated
+        ended = ~resetting & (terminated | truncated)
+        code = jnp.where(ended, replay.outcome(state, terminated), code)
+        ret = ret + jnp.where(resetting, 0.0, reward)
+        return t + 1, ended, obs, state, ret, code, reward, terminated
 
-    init = (jnp.int32(0), jnp.bool_(False), obs, state, jnp.float32(0.0), jnp.int32(replay.TRUNCATED),
-            jnp.float32(0.0), jnp.bool_(False))
+    init = (jnp.int32(0), jnp.bool_(False), jnp.zeros((8,), jnp.float32), state, jnp.float32(0.0),
+            jnp.int32(replay.TRUNCATED), jnp.float32(0.0), jnp.bool_(False))
     t, _, obs, _, ret, code, reward, terminated = jax.lax.while_loop(cond, body, init)
-    return dict(length=t, obs=obs, ret=ret, code=code, reward=reward, terminated=terminated)
+    return dict(length=t - from_reset.astype(jnp.int32), obs=obs, ret=ret, code=code, reward=reward,
+                terminated=terminated)
 
 
 @functools.lru_cache(maxsize=None)
 def _compiled():
-    reset = jax.jit(jax.vmap(E.reset_from_draws, in_axes=(0, 0, 0, 0, None)))
-    run = jax.jit(jax.vmap(_run_one, in_axes=(0, 0, 0, 0, 0, 0, 0, None)))
-    return reset, run
+    return jax.jit(jax.vmap(_run_one, in_axes=(0, 0, 0, 0, 0, 0, 0, 0, None)))
 
 
 def _pad(tree, n):
     return jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], n - x.shape[0], 0)]), tree)
 
 
-def _batches(n):
-    return [slice(i, min(i + BATCH, n)) for i in range(0, n, BATCH)]
-
-
-def jax_reset(draws, params=E.Params()):
-    reset, _ = _compiled()
-    stack = lambda k, dt: jnp.asarray(np.array([d[k] for d in draws], dt))  # noqa: E731
-    args = (stack("heights", np.float32), stack("force", np.float32), stack("wind_idx", np.int32),
-            stack("torque_idx", np.int32))
-    obs, states = [], []
-    for sl in _batches(len(draws)):
-        o, s = reset(*_pad(tuple(a[sl] for a in args), BATCH), params)
-        n = sl.stop - sl.start
-        obs.append(o[:n])
-        states.append(jax.tree.map(lambda x: x[:n], s))
-    return jnp.concatenate(obs), jax.tree.map(lambda *x: jnp.concatenate(x), *states)
-
-
-def jax_run(states, obs, dispersion, actions, use_heuristic, continuous, wind, n_steps):
-    """Runs `_run_one` over any number of agents in fixed-size batches (one compilation)."""
-    _, run = _compiled()
-    n = obs.shape[0]
-    full = lambda x, dt: jnp.broadcast_to(jnp.asarray(x, dt), (n,))  # noqa: E731
-    args = (states, obs, jnp.asarray(dispersion, jnp.float32), jnp.asarray(actions, jnp.float32),
-            full(use_heuristic, bool), full(continuous, bool), full(wind, bool))
+def jax_run(states, force, dispersion, actions, from_reset, use_heuristic, continuous, wind, n_steps):
+    """`_run_one` over any number of agents, in fixed-size batches (so it compiles once); per-agent flags."""
+    run = _compiled()
+    n = force.shape[0]
+    flag = lambda x: jnp.broadcast_to(jnp.asarray(x, bool), (n,))  # noqa: E731
+    args = (states, jnp.asarray(force, jnp.float32), jnp.asarray(dispersion, jnp.float32),
+            jnp.asarray(actions, jnp.float32), flag(from_reset), flag(use_heuristic), flag(continuous), flag(wind))
     outs = []
-    for sl in _batches(n):
-        part = _pad(jax.tree.map(lambda x: x[sl], args), BATCH)
-        out = run(*part, jnp.int32(n_steps))
+    for i in range(0, n, BATCH):
+        sl = slice(i, min(i + BATCH, n))
+        out = run(*_pad(jax.tree.map(lambda x: x[sl], args), BATCH), jnp.int32(n_steps))
         outs.append(jax.tree.map(lambda x: np.asarray(x[:sl.stop - sl.start]), out))
     return {k: np.concatenate([o[k] for o in outs]) for k in outs[0]}
+
+
+def from_draws(draws):
+    """(initial states, forces, dispersion `[n, T_MAX, 2]`) for a list of `gym_bridge.draws`."""
+    stack = lambda k, dt: jnp.asarray(np.array([d[k] for d in draws], dt))  # noqa: E731
+    states = jax.vmap(E.initial_state)(stack("heights", np.float32), stack("force", np.float32),
+                                       stack("wind_idx", np.int32), stack("torque_idx", np.int32))
+    disp = np.zeros((len(draws), T_MAX, 2), np.float32)
+    for i, d in enumerate(draws):
+        disp[i, :len(d["dispersion"])] = d["dispersion"][:T_MAX]
+    return states, stack("force", np.float32), disp
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -104,11 +101,11 @@ def jax_run(states, obs, dispersion, actions, use_heuristic, continuous, wind, n
 def check_reset(seeds):
     import gymnasium as gym
 
-    draws = [gym_bridge.draws(s, 0) for s in seeds]
-    obs, _ = jax_reset(draws)
+    states, force, disp = from_draws([gym_bridge.draws(s, 0) for s in seeds])
+    out = jax_run(states, force, disp, np.zeros_like(disp), True, False, False, False, 1)
     env = gym.make("LunarLander-v3")
     ref = np.stack([env.reset(seed=s)[0] for s in seeds])
-    err = np.abs(np.asarray(obs) - ref).max()
+    err = np.abs(out["obs"] - ref).max()
     assert err <= 1e-4, f"reset obs max error {err}"
     return err
 
@@ -130,12 +127,12 @@ def check_one_step(transitions_by_mode):
     errors, flags, terms, rewards = [], [], [], []
     for continuous, transitions in transitions_by_mode:
         states = jax.tree.map(lambda *x: jnp.stack(x), *[t[0] for t in transitions])
-        obs0 = jnp.zeros((len(transitions), 8), jnp.float32)
+        force = np.zeros((len(transitions), 2), np.float32)
         actions = np.zeros((len(transitions), T_MAX, 2), np.float32)
         actions[:, 0] = np.array([np.atleast_1d(t[1]) if continuous else [t[1], 0.0] for t in transitions])
         disp = np.zeros((len(transitions), T_MAX, 2), np.float32)
         disp[:, 0] = np.stack([t[2] for t in transitions])
-        out = jax_run(states, obs0, disp, actions, False, continuous, False, 1)
+        out = jax_run(states, force, disp, actions, False, False, continuous, False, 1)
         ref_obs = np.stack([t[3] for t in transitions])
         errors.append(np.abs(out["obs"] - ref_obs).max(1))
         flags.append((out["obs"][:, 6:8] == ref_obs[:, 6:8]).all(1))
@@ -173,55 +170,77 @@ def test_one_step_parity_2000_states():
 # Episode replay of Gymnasium's heuristic with Gymnasium's random stream
 
 
-def replay_stats(seeds, continuous, wind):
-    ref = np.array([gym_bridge.gym_episode(s, continuous, wind) for s in seeds])
-    draws = [gym_bridge.draws(s, T_MAX, wind) for s in seeds]
-    obs, states = jax_reset(draws, E.Params(enable_wind=wind))
-    disp = np.stack([d["dispersion"][1:] for d in draws])
-    out = jax_run(states, obs, disp, np.zeros((len(seeds), T_MAX, 2)), True, continuous, wind, T_MAX)
-    return dict(
-        agree=float(np.mean(out["code"] == ref[:, 2])),
-        ret_gym=float(ref[:, 0].mean()), ret_jax=float(out["ret"].mean()),
-        land_gym=float(np.mean(ref[:, 2] == replay.LANDED)), land_jax=float(np.mean(out["code"] == replay.LANDED)),
-        len_gym=float(ref[:, 1].mean()), len_jax=float(out["length"].mean()))
+def replay_stats(modes):
+    """Gymnasium's heuristic episodes and their JAX replays for [(seeds, continuous, wind)], in one batch."""
+    draws, flags, refs = [], [], []
+    for seeds, continuous, wind in modes:
+        refs.append(np.array([gym_bridge.gym_episode(s, continuous, wind) for s in seeds]))
+        draws += [gym_bridge.draws(s, T_MAX, wind) for s in seeds]
+        flags += [(continuous, wind)] * len(seeds)
+    states, force, disp = from_draws(draws)
+    flags = np.array(flags)
+    out = jax_run(states, force, disp, np.zeros_like(disp), True, True, flags[:, 0], flags[:, 1], T_MAX)
+    stats, i = [], 0
+    for ref in refs:
+        sl = slice(i, i + len(ref))
+        i += len(ref)
+        code, ret, length = out["code"][sl], out["ret"][sl], out["length"][sl]
+        stats.append(dict(
+            n=len(ref), agree=float(np.mean(code == ref[:, 2])),
+            ret_gym=float(ref[:, 0].mean()), ret_jax=float(ret.mean()),
+            land_gym=float(np.mean(ref[:, 2] == replay.LANDED)), land_jax=float(np.mean(code == replay.LANDED)),
+            len_gym=float(ref[:, 1].mean()), len_jax=float(length.mean())))
+    return stats
 
 
-def check_replay(seeds, continuous):
-    s = replay_stats(seeds, continuous, False)
+def check_replay(s):
+    """The issue's thresholds on 200 seeds: outcome agreement >= 95%, mean return within 3, landing rate within 2
+    points. On a subset of n seeds the two mean statistics carry sqrt(200 / n) times the sampling noise (one
+    chaotic landing differs by ~100 in return), so their tolerances are scaled by that factor."""
+    scale = max(1.0, np.sqrt(200 / s["n"]))
     assert s["agree"] >= 0.95, s
-    assert abs(s["ret_jax"] - s["ret_gym"]) <= 3.0, s
-    assert abs(s["land_jax"] - s["land_gym"]) <= 0.02, s
-    return s
+    assert abs(s["ret_jax"] - s["ret_gym"]) <= 3.0 * scale, s
+    assert abs(s["land_jax"] - s["land_gym"]) <= 0.02 * scale, s
 
 
-def check_wind(seeds):
-    s = replay_stats(seeds, False, True)
+def check_wind(s):
     assert s["agree"] >= 0.90, s
-    return s
 
 
-def test_replay_discrete():
-    check_replay(range(40), continuous=False)
+@pytest.fixture(scope="module")
+def replays():
+    seeds = range(40)
+    return replay_stats([(seeds, False, False), (seeds, True, False), (seeds, False, True)])
 
 
-def test_replay_continuous():
-    check_replay(range(40), continuous=True)
+@pytest.fixture(scope="module")
+def replays_200():
+    seeds = range(200)
+    return replay_stats([(seeds, False, False), (seeds, True, False), (seeds, False, True)])
 
 
-def test_replay_wind():
-    check_wind(range(40))
+def test_replay_discrete(replays):
+    check_replay(replays[0])
+
+
+def test_replay_continuous(replays):
+    check_replay(replays[1])
+
+
+def test_replay_wind(replays):
+    check_wind(replays[2])
 
 
 @pytest.mark.slow
-def test_replay_discrete_200_seeds():
-    check_replay(range(200), continuous=False)
+def test_replay_discrete_200_seeds(replays_200):
+    check_replay(replays_200[0])
 
 
 @pytest.mark.slow
-def test_replay_continuous_200_seeds():
-    check_replay(range(200), continuous=True)
+def test_replay_continuous_200_seeds(replays_200):
+    check_replay(replays_200[1])
 
 
 @pytest.mark.slow
-def test_replay_wind_200_seeds():
-    check_wind(range(200))
+def test_replay_wind_200_seeds(replays_200):
+    check_wind(replays_200[2])

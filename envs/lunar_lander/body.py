@@ -39,6 +39,10 @@ class Shape:
     centroid: tuple
     friction: float
 
+    @property
+    def count(self) -> int:
+        return len(self.vertices)
+
 
 @chex.dataclass(frozen=True)
 class ShapeData:

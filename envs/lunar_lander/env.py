@@ -188,25 +188,34 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
     return obs, new.replace(prev_shaping=shape), reward.astype(jnp.float32), terminated
 
 
-def reset_from_draws(heights, force, wind_idx, torque_idx, params: Params = Params()):
-    """Gymnasium's reset with its random draws given: `heights` `[12]` U(0, H/2) terrain samples, `force` `[2]`
-    U(-1000, 1000) N initial push, `wind_idx`, `torque_idx` int32 wind phases (unused without wind).
-    Returns (obs, state) after the internal no-op step that Gymnasium's reset ends with."""
+def initial_state(heights, force, wind_idx, torque_idx) -> State:
+    """The world Gymnasium's reset builds before its internal step: bodies at rest at the top of the screen,
+    terrain from the `[12]` raw height draws. (`force` is not part of the state: it acts in the next step.)"""
+    del force
     zero = jnp.float32(0.0)
 
     def body(x, y, a):
         return Body(x=jnp.float32(x), y=jnp.float32(y), a=jnp.float32(a), vx=zero, vy=zero, w=zero)
 
-    hy = jnp.float32(g.H)
-    hull = Body(x=jnp.float32(g.W / 2), y=hy + HULL.local_center[1], a=zero, vx=zero, vy=zero, w=zero)
+    hull = Body(x=jnp.float32(g.W / 2), y=jnp.float32(g.H) + HULL.local_center[1], a=zero, vx=zero, vy=zero,
+                w=zero)
     legs = [body(g.W / 2 - i * 20 / g.SCALE, g.H, i * 0.05) for i in g.LEG_SIGN]
-    state = State(
+    return State(
         hull=hull, leg0=legs[0], leg1=legs[1], joint_impulse=jnp.zeros((2, 4), jnp.float32),
         contacts=solver.empty_contacts(), leg_contact=jnp.zeros((2,), bool), game_over=jnp.bool_(False),
         sleep_time=jnp.zeros((3,), jnp.float32), awake=jnp.bool_(True), prev_shaping=zero,
         terrain_y=terrain.smooth(jnp.asarray(heights, jnp.float32)),
         wind_idx=jnp.asarray(wind_idx, jnp.int32), torque_idx=jnp.asarray(torque_idx, jnp.int32),
         time=jnp.int32(0))
+
+
+def reset_from_draws(heights, force, wind_idx, torque_idx, params: Params = Params()):
+    """Gymnasium's reset with its random draws given: `heights` `[12]` U(0, H/2) terrain samples, `force` `[2]`
+    U(-1000, 1000) N initial push, `wind_idx`, `torque_idx` int32 wind phases (unused without wind).
+    Returns (obs, state) after the internal no-op step that Gymnasium's reset ends with (its dispersion draws do
+    not matter: no engine fires)."""
+    zero = jnp.float32(0.0)
+    state = initial_state(heights, force, wind_idx, torque_idx)
     obs, state, _, _ = advance(state, zero, zero, zero, jnp.zeros((2,), jnp.float32),
                                jnp.asarray(force, jnp.float32), params)
     return obs, state
