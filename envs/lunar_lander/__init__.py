@@ -4,8 +4,9 @@ Modules: `geometry` (the scene's constants), `terrain`, `collision` (edge vs pol
 `joint` (Box2D 2.3's constraint solvers), `solver` (one world step), `env` (engines, observation, reward, end),
 `gym_bridge` (Gymnasium's random draws and state, for tests), `heuristic` (Gymnasium's controller in JAX).
 
-Not modelled: Box2D's continuous collision (TOI sub-steps at touchdown) and the baseline edge at y = 0; contact
-list order inside a body is approximated by edge index. Measured fidelity: benchmarks/results_lunar_lander.md.
+Simplified: continuous collision (TOI) uses the signed core distance instead of b2TimeOfImpact's separation
+function and allows one TOI event per body and step; the baseline edge at y = 0 is left out; the order of a
+body's contacts is approximated by edge index. Measured fidelity and speed: benchmarks/results_lunar_lander.md.
 """
 
 from envs.core import Env

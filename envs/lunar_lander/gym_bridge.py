@@ -98,7 +98,8 @@ def state_from_gym(env, sleep_time=(0.0, 0.0, 0.0), time: int = 0):
     return State(
         hull=hull, leg0=leg0, leg1=leg1, joint_impulse=jnp.asarray(joint_impulse), contacts=contacts,
         leg_contact=jnp.asarray([bool(u.legs[0].ground_contact), bool(u.legs[1].ground_contact)]),
-        game_over=jnp.bool_(bool(u.game_over)), sleep_time=jnp.array(np.array(sleep_time, np.float32, copy=True)),
+        game_over=jnp.bool_(bool(u.game_over)),
+        sleep_time=jnp.array(np.array(sleep_time, np.float32, copy=True)),  # never alias the caller's buffer
         awake=jnp.bool_(bool(u.lander.awake)),
         prev_shaping=jnp.float32(u.prev_shaping if u.prev_shaping is not None else 0.0),
         terrain_y=jnp.asarray(terrain_y), wind_idx=jnp.int32(wind), torque_idx=jnp.int32(torque),

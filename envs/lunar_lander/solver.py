@@ -227,23 +227,22 @@ def _unstack(tree, n):
 
 
 def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations):
-    """Continuous collision for each body (`toi.resolve`, one trace for both legs): returns (bodies, contacts,
-    begin [6], end [6]) with the events of slot 2 * body + j."""
-    names = ("count", "id1", "id2", "n1", "n2", "t1", "t2")
-    edges = _edge_ends(contacts.edge, terrain_y)
-    slot_edges = lambda s: tuple(tuple(c[s] for c in v) for v in edges)  # noqa: E731
+    """Continuous collision for each body (`toi.resolve`, one trace for all three bodies via padded shapes).
 
-    old = contacts.replace(**{f: getattr(contacts, f).reshape(3, 2) for f in ("edge",) + names})
-    e = tuple(tuple(tuple(c.reshape(3, 2)[:, j] for c in v) for v in edges) for j in range(2))
-    fn = lambda s0, s1, sh, o, ee: toi.resolve(s0, s1, sh, o, ee, velocity_iterations)  # noqa: E731
-    res = jax.vmap(fn)(_stack(*start), _stack(*end), shape_data(SHAPES), old, e)
-    bodies = tuple(_unstack(res[0], 3))
-    slot_values = {}
-    for f in names:
-        old_f = getattr(contacts, f)
-        slot_values[f] = jnp.stack([
-            jnp.where(res[1][s % 2][2][s // 2], getattr(res[1][s % 2][0], f)[s // 2] if f in ("count", "id1", "id2")
-                      else res[1][s % 2][1][("n1", "n2", "t1", "t2").index(f)][s // 2], old_f[s])
-            for s in range(6)])
-    begin, ended = res[2].reshape(-1), res[3].reshape(-1)
-    return bodies, contacts.replace(**slot_values), begin, ended
+    `start`, `end`: the bodies before and after the discrete solve. Returns (bodies, contacts, begin [6], end [6])
+    with the events of slot 2 * body + j.
+    """
+    by_body = lambda x: x.reshape(3, 2)  # noqa: E731
+    edges = jax.tree.map(by_body, _edge_ends(contacts.edge, terrain_y))
+    slot_edges = tuple(jax.tree.map(lambda x: x[:, j], edges) for j in range(2))
+    fn = lambda s0, s1, sh, old, e: toi.resolve(s0, s1, sh, old, e, velocity_iterations)  # noqa: E731
+    bodies, updates, begin, ended = jax.vmap(fn)(_stack(*start), _stack(*end), shape_data(SHAPES),
+                                                 jax.tree.map(by_body, contacts), slot_edges)
+    per_slot = lambda xs: jnp.stack(xs, axis=1).reshape(6)  # [3 bodies] x 2 slots -> slot order  # noqa: E731
+    changed = per_slot([u[2] for u in updates])
+    values = dict(count=[u[0].count for u in updates], id1=[u[0].id1 for u in updates],
+                  id2=[u[0].id2 for u in updates], **{f: [u[1][k] for u in updates]
+                                                      for k, f in enumerate(("n1", "n2", "t1", "t2"))})
+    contacts = contacts.replace(**{f: jnp.where(changed, per_slot(v), getattr(contacts, f))
+                                   for f, v in values.items()})
+    return tuple(_unstack(bodies, 3)), contacts, begin.reshape(6), ended.reshape(6)

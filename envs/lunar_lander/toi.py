@@ -46,7 +46,8 @@ def signed_distance(x, y, a, shape: Shape, v1, v2):
     ns = [(cos * nx - sin * ny, sin * nx + cos * ny) for nx, ny in shape.normals]
     sat = -jnp.inf
     for (px, py), (nx, ny) in zip(vs, ns):
-        sat = jnp.maximum(sat, jnp.minimum(nx * (v1[0] - px) + ny * (v1[1] - py), nx * (v2[0] - px) + ny * (v2[1] - py)))
+        gap = jnp.minimum(nx * (v1[0] - px) + ny * (v1[1] - py), nx * (v2[0] - px) + ny * (v2[1] - py))
+        sat = jnp.maximum(sat, gap)
     ex, ey = v2[0] - v1[0], v2[1] - v1[1]
     inv = 1.0 / jnp.sqrt(ex * ex + ey * ey)
     enx, eny = ey * inv, -ex * inv
