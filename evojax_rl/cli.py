@@ -180,7 +180,7 @@ def cmd_eval(args) -> int:
     from evojax_rl.rollout import evaluate
 
     keys = jax.random.split(jax.random.key(args.seed), args.episodes)
-    one = jax.jit(lambda k: evaluate(k, jax.numpy.asarray(genome)[None], env, spec).returns[0])
+    one = jax.jit(lambda k: evaluate(k, jax.numpy.asarray(genome)[None], env, spec, compaction=()).returns[0])
     jax_returns = np.asarray(jax.lax.map(one, keys))
     results = [{"env_id": env_id, "backend": "jax", "episodes": args.episodes,
                 "mean_return": float(jax_returns.mean()), "std_return": float(jax_returns.std())}]

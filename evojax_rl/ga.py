@@ -61,6 +61,8 @@ class GAConfig:
       horizon_full: fraction of the run after which episodes have their full length.
       chunk: agents evaluated at once per device.
       common_episodes: every agent of a generation plays the same episodes.
+      compaction: shrink factors of the running-lane buffer during evaluation (`evojax_rl.rollout`); each level
+        compiles the env step once more, so an env with a large step (LunarLander) may turn it off with ().
     """
 
     policy: PolicySpec
@@ -84,6 +86,7 @@ class GAConfig:
     horizon_full: float = 0.5
     chunk: int = 4096
     common_episodes: bool = True
+    compaction: tuple[int, ...] = (8, 8)
 
     def __post_init__(self):
         def fail(field, value, allowed):
@@ -120,6 +123,8 @@ class GAConfig:
             fail("horizon.full_at", self.horizon_full, "it must be in (0, 1]")
         if self.chunk < 1:
             fail("eval.chunk", self.chunk, "it must be at least 1")
+        if any(f < 2 for f in self.compaction):
+            fail("eval.compaction", list(self.compaction), "each shrink factor must be at least 2 ([] turns it off)")
 
     @property
     def num_params(self) -> int:
@@ -362,7 +367,7 @@ def step(state: GAState, config: GAConfig, params: GAParams, task: Task) -> tupl
     stats = evaluate(k_eval, population, task.env, config.policy, env_params=task.env_params,
                      episodes=config.episodes, chunk=config.chunk,
                      horizon=horizon(state, config, task.env.time_limit), common=config.common_episodes,
-                     shaping=task.shaping, mesh=task.mesh)
+                     shaping=task.shaping, mesh=task.mesh, compaction=config.compaction)
     fitness = selection_ops.finite_or_worst(stats.returns)
     metrics = dict(
         best=jnp.max(fitness),

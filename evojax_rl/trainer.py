@@ -60,8 +60,9 @@ def make_evaluator(task: Task, config: GAConfig, episodes: int):
 
     def run(key, genomes):
         keys = jax.random.split(key, episodes)
+        # No lane compaction: a handful of candidates gains nothing from it, and it would compile the env again.
         one = lambda k: evaluate(k, genomes, task.env, config.policy, env_params=task.env_params, episodes=1,
-                                 chunk=config.chunk, common=True).returns
+                                 chunk=config.chunk, common=True, compaction=()).returns
         return jax.lax.map(one, keys).T
 
     return jax.jit(run)
