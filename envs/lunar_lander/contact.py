@@ -46,10 +46,6 @@ class Constraint:
     i22: jax.Array
 
 
-def _cross(ax, ay, bx, by):
-    return ax * by - ay * bx
-
-
 def prepare(m: Manifold, x, y, cos, sin, shape: Shape) -> tuple[Constraint, jax.Array, jax.Array]:
     """World manifold and effective masses at the start-of-step pose (InitializeVelocityConstraints).
 
@@ -74,8 +70,8 @@ def prepare(m: Manifold, x, y, cos, sin, shape: Shape) -> tuple[Constraint, jax.
     nx, ny = jnp.where(m.face_a, nx, -nx), jnp.where(m.face_a, ny, -ny)
     r1x, r1y, r2x, r2y = w1[0] - x, w1[1] - y, w2[0] - x, w2[1] - y
     mb, ib = shape.inv_mass, shape.inv_i
-    rn1, rn2 = _cross(r1x, r1y, nx, ny), _cross(r2x, r2y, nx, ny)
-    rt1, rt2 = _cross(r1x, r1y, ny, -nx), _cross(r2x, r2y, ny, -nx)
+    rn1, rn2 = g.cross(r1x, r1y, nx, ny), g.cross(r2x, r2y, nx, ny)
+    rt1, rt2 = g.cross(r1x, r1y, ny, -nx), g.cross(r2x, r2y, ny, -nx)
     k11 = mb + ib * rn1 * rn1
     k22 = mb + ib * rn2 * rn2
     k12 = mb + ib * rn1 * rn2
@@ -101,13 +97,13 @@ def warm_start(c: Constraint, on1, on2, imp, vx, vy, w, shape: Shape):
                       jnp.where(on1, imp[2], 0.0), jnp.where(on2, imp[3], 0.0))
     for n, t, rx, ry in ((n1, t1, c.r1x, c.r1y), (n2, t2, c.r2x, c.r2y)):
         px, py = n * c.nx + t * c.ny, n * c.ny - t * c.nx
-        w = w + shape.inv_i * _cross(rx, ry, px, py)
+        w = w + shape.inv_i * g.cross(rx, ry, px, py)
         vx, vy = vx + shape.inv_mass * px, vy + shape.inv_mass * py
     return vx, vy, w
 
 
 def _apply(vx, vy, w, px, py, rx, ry, shape):
-    return vx + shape.inv_mass * px, vy + shape.inv_mass * py, w + shape.inv_i * _cross(rx, ry, px, py)
+    return vx + shape.inv_mass * px, vy + shape.inv_mass * py, w + shape.inv_i * g.cross(rx, ry, px, py)
 
 
 def solve_velocity(c: Constraint, friction: float, imp, vx, vy, w, shape: Shape):
@@ -150,7 +146,7 @@ def solve_velocity(c: Constraint, friction: float, imp, vx, vy, w, shape: Shape)
     p1x, p1y, p2x, p2y = d1 * c.nx, d1 * c.ny, d2 * c.nx, d2 * c.ny
     vx = vx + shape.inv_mass * (p1x + p2x)
     vy = vy + shape.inv_mass * (p1y + p2y)
-    w = w + shape.inv_i * (_cross(c.r1x, c.r1y, p1x, p1y) + _cross(c.r2x, c.r2y, p2x, p2y))
+    w = w + shape.inv_i * (g.cross(c.r1x, c.r1y, p1x, p1y) + g.cross(c.r2x, c.r2y, p2x, p2y))
     return (new1, new2, t1, t2), vx, vy, w
 
 
@@ -171,13 +167,13 @@ def solve_position(m: Manifold, x, y, a, shape: Shape, baumgarte: float = g.BAUM
         nx, ny = jnp.where(m.face_a, nx, -nx), jnp.where(m.face_a, ny, -ny)
         rx, ry = clip_x - x, clip_y - y
         cc = jnp.clip(baumgarte * (sep + g.LINEAR_SLOP), -g.MAX_LINEAR_CORRECTION, 0.0)
-        rn = _cross(rx, ry, nx, ny)
+        rn = g.cross(rx, ry, nx, ny)
         k = shape.inv_mass + shape.inv_i * rn * rn
         impulse = -cc / k
         on = m.count > j
         px, py = impulse * nx, impulse * ny
         x = jnp.where(on, x + shape.inv_mass * px, x)
         y = jnp.where(on, y + shape.inv_mass * py, y)
-        a = jnp.where(on, a + shape.inv_i * _cross(rx, ry, px, py), a)
+        a = jnp.where(on, a + shape.inv_i * g.cross(rx, ry, px, py), a)
         min_sep = jnp.where(on, jnp.minimum(min_sep, sep), min_sep)
     return x, y, a, min_sep

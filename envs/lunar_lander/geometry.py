@@ -12,6 +12,11 @@ import math
 import numpy as np
 
 
+def cross(ax, ay, bx, by):
+    """The 2-D cross product a x b (a scalar), on scalars or arrays."""
+    return ax * by - ay * bx
+
+
 def _f32(x: float) -> float:
     """A Python float holding exactly the float32 value Box2D stores for `x`."""
     return float(np.float32(x))

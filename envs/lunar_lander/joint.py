@@ -41,10 +41,6 @@ class Constraint:
     upper: jax.Array
 
 
-def _cross(ax, ay, bx, by):
-    return ax * by - ay * bx
-
-
 def _arms(k, cos_a, sin_a, cos_b, sin_b):
     bx, by = g.JOINT_ANCHOR_B[k]
     return sin_a * _LCY, -(cos_a * _LCY), cos_b * bx - sin_b * by, sin_b * bx + cos_b * by
@@ -85,8 +81,8 @@ def warm_start(c: Constraint, impulses, hull_v, leg_v):
     """Applies the carried impulses; `hull_v`, `leg_v` are (vx, vy, w) tuples."""
     px, py, lz, motor = impulses
     (vax, vay, wa), (vbx, vby, wb) = hull_v, leg_v
-    wa = wa - _IA * (_cross(c.rax, c.ray, px, py) + motor + lz)
-    wb = wb + _IB * (_cross(c.rbx, c.rby, px, py) + motor + lz)
+    wa = wa - _IA * (g.cross(c.rax, c.ray, px, py) + motor + lz)
+    wb = wb + _IB * (g.cross(c.rbx, c.rby, px, py) + motor + lz)
     return (vax - _MA * px, vay - _MA * py, wa), (vbx + _MB * px, vby + _MB * py, wb)
 
 
@@ -132,9 +128,9 @@ def solve_velocity(k: int, c: Constraint, impulses, hull_v, leg_v):
     dz = jnp.where(active, lim_z, 0.0)
 
     vax, vay = vax - _MA * dx, vay - _MA * dy
-    wa = wa - _IA * (_cross(c.rax, c.ray, dx, dy) + dz)
+    wa = wa - _IA * (g.cross(c.rax, c.ray, dx, dy) + dz)
     vbx, vby = vbx + _MB * dx, vby + _MB * dy
-    wb = wb + _IB * (_cross(c.rbx, c.rby, dx, dy) + dz)
+    wb = wb + _IB * (g.cross(c.rbx, c.rby, dx, dy) + dz)
     return (px + dx, py + dy, lz + dz, motor), (vax, vay, wa), (vbx, vby, wb)
 
 
@@ -159,7 +155,7 @@ def solve_position(k: int, c: Constraint, hull_p, leg_p):
     k22 = _MA + _MB + _IA * rax * rax + _IB * rbx * rbx
     ix, iy = _solve22(k11, k12, k22, cx, cy)
     ix, iy = -ix, -iy
-    xa, ya, aa = xa - _MA * ix, ya - _MA * iy, aa - _IA * _cross(rax, ray, ix, iy)
-    xb, yb, ab = xb + _MB * ix, yb + _MB * iy, ab + _IB * _cross(rbx, rby, ix, iy)
+    xa, ya, aa = xa - _MA * ix, ya - _MA * iy, aa - _IA * g.cross(rax, ray, ix, iy)
+    xb, yb, ab = xb + _MB * ix, yb + _MB * iy, ab + _IB * g.cross(rbx, rby, ix, iy)
     ok = (pos_err <= g.LINEAR_SLOP) & (ang_err <= g.ANGULAR_SLOP)
     return (xa, ya, aa), (xb, yb, ab), ok
