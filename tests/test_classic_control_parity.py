@@ -13,8 +13,17 @@ from envs import cartpole, mountain_car
 STEPS = 10_000
 
 
-def _gym_transitions(env_id, steps, seed):
-    """Random-action transitions of Gymnasium's env: (state, elapsed, action, obs, reward, terminated, truncated)."""
+def _random_action(rng, env, state):
+    return int(rng.integers(env.action_space.n))
+
+
+def _pump_or_random(rng, env, state):
+    """MountainCar: mostly push along the velocity (which reaches the flag), sometimes a random action."""
+    return 2 * int(state[1] >= 0) if rng.random() < 0.8 else _random_action(rng, env, state)
+
+
+def _gym_transitions(env_id, steps, seed, policy=_random_action):
+    """Transitions of Gymnasium's env: (state, elapsed, action, obs, reward, terminated, truncated)."""
     env = gymnasium.make(env_id)
     rng = np.random.default_rng(seed)
     rows, episode = [], 0
@@ -22,7 +31,7 @@ def _gym_transitions(env_id, steps, seed):
     while len(rows) < steps:
         state = np.array(env.unwrapped.state, dtype=np.float64)
         elapsed = env._elapsed_steps
-        action = int(rng.integers(env.action_space.n))
+        action = policy(rng, env, state)
         obs, reward, terminated, truncated, _ = env.step(action)
         rows.append((state, elapsed, action, obs, reward, terminated, truncated))
         if terminated or truncated:
@@ -31,8 +40,8 @@ def _gym_transitions(env_id, steps, seed):
     return rows, episode
 
 
-def _compare(env_id, to_state):
-    rows, episodes = _gym_transitions(env_id, STEPS, seed=1)
+def _compare(env_id, to_state, policy=_random_action):
+    rows, episodes = _gym_transitions(env_id, STEPS, seed=1, policy=policy)
     assert episodes >= 20
     env = envs.make(env_id)
     batch = to_state(np.stack([r[0] for r in rows]).astype(np.float32), np.array([r[1] for r in rows], np.int32))
@@ -61,6 +70,8 @@ def test_mountain_car_steps_match_gymnasium():
 
     _, truncations = _compare("MountainCar-v0", to_state)
     assert truncations >= 20  # the 200-step time limit was compared too
+    terminations, _ = _compare("MountainCar-v0", to_state, policy=_pump_or_random)
+    assert terminations >= 20  # reaching the flag was compared too
 
 
 def test_mountain_car_left_wall_and_speed_clip():
