@@ -246,7 +246,8 @@ def cmd_envs(args) -> int:
     for env_id in envs.registered():
         env = envs.make(env_id)
         space = env.action_space
-        action = f"{space.n} discrete actions" if env.discrete else f"continuous [{space.dim}] in [{space.low}, {space.high}]"
+        action = (f"{space.n} discrete actions" if env.discrete
+                  else f"continuous [{space.dim}] in [{space.low}, {space.high}]")
         print(f"{env_id:28s} obs [{env.obs_size}], {action}, time limit {env.time_limit}, "
               f"solved at {env.reward_threshold:g}")
     return 0

@@ -136,7 +136,8 @@ def evolve(
             break
     run_s = time.perf_counter() - start
 
-    champion, score, std = _best_candidate(evaluator, jax.random.fold_in(key_eval, termination.generations), evaluated, state)
+    final_key = jax.random.fold_in(key_eval, termination.generations)
+    champion, score, std = _best_candidate(evaluator, final_key, evaluated, state)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s, env_steps=ga.total_steps(state.env_steps))
 
