@@ -93,6 +93,13 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
 _SCALARS = ("t", "computed")
 
 
+def _per_lane(fn, *carries):
+    """`fn` applied leaf by leaf to the per-lane entries of one or more carries (zipped); the scalar counters
+    (`_SCALARS`) are taken from the last carry."""
+    last = carries[-1]
+    return {k: (last[k] if k in _SCALARS else jax.tree.map(fn, *(c[k] for c in carries))) for k in last}
+
+
 def _run_compacting(c, genomes, factors: tuple[int, ...], **kwargs):
     """Runs lanes `[P, B]` to the end; whenever at most 1/factor of them are still running, the running ones
     are moved into a buffer `factor` times smaller and only that buffer is stepped from then on.
@@ -107,15 +114,11 @@ def _run_compacting(c, genomes, factors: tuple[int, ...], **kwargs):
     c = _step_lanes(c, layers, stop_at=small, **kwargs)
     if small < 1:
         return c
-    flat = {k: (v if k in _SCALARS else jax.tree.map(lambda x: x.reshape(lanes, *x.shape[2:]), v))
-            for k, v in c.items()}
+    flat = _per_lane(lambda x: x.reshape(lanes, *x.shape[2:]), c)
     running = jnp.argsort(flat["done"])[:small]  # stable: running lanes first
-    sub = {k: (v if k in _SCALARS else jax.tree.map(lambda x: x[running][:, None], v)) for k, v in flat.items()}
-    sub = _run_compacting(sub, genomes, factors[1:], **kwargs)
-    merged = {k: (sub[k] if k in _SCALARS else jax.tree.map(lambda full, part: full.at[running].set(part[:, 0]),
-                                                            flat[k], sub[k])) for k in flat}
-    return {k: (v if k in _SCALARS else jax.tree.map(lambda x: x.reshape(c["done"].shape + x.shape[1:]), v))
-            for k, v in merged.items()}
+    sub = _run_compacting(_per_lane(lambda x: x[running][:, None], flat), genomes, factors[1:], **kwargs)
+    merged = _per_lane(lambda full, part: full.at[running].set(part[:, 0]), flat, sub)
+    return _per_lane(lambda x: x.reshape(c["done"].shape + x.shape[1:]), merged)
 
 
 def _rollout_chunk(key, genomes, *, env: Env, env_params, episodes: int, common: bool, compaction: tuple[int, ...],
