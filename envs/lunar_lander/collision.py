@@ -44,6 +44,11 @@ class Manifold:
     id2: jax.Array
 
 
+# The canonical manifold without points (its other fields mean nothing while count == 0).
+EMPTY = Manifold(count=0, face_a=False, nx=0.0, ny=0.0, px=0.0, py=0.0, p1x=0.0, p1y=0.0, p2x=0.0, p2y=0.0,
+                 id1=-1, id2=-1)
+
+
 def _key(index_a, index_b, type_a, type_b):
     return index_a + index_b * 256 + type_a * 65536 + type_b * 16777216
 

@@ -20,9 +20,10 @@ import chex
 import jax
 import jax.numpy as jnp
 
+from envs import sparse
 from envs.lunar_lander import contact, geometry as g, joint, toi
 from envs.lunar_lander.body import HULL, LEG, Body, origin, shape_data
-from envs.lunar_lander.collision import Manifold, collide_edge_polygon
+from envs.lunar_lander.collision import EMPTY, Manifold, collide_edge_polygon
 
 SHAPES = (HULL, LEG, LEG)  # body order: hull, legs[0], legs[1]
 # Box2D's island order (a depth-first search seeded at the newest body, legs[1]): contacts of legs[1], the hull,
@@ -60,13 +61,35 @@ def _edge_x(e):
 
 
 def _first_edge(body: Body, cos, sin, shape):
-    """Index k of the left one of the two edges under the body (its x-range widened by 0.1 m)."""
+    """Index k of the left one of the two edges under the body (its x-range widened by 0.1 m), its origin, and
+    its lowest vertex's height (m)."""
     ox, oy = origin(body.x, body.y, cos, sin, shape)
-    xmin = None
+    xmin = ymin = None
     for vx, vy in shape.vertices:
         x = cos * vx - sin * vy + ox
+        y = sin * vx + cos * vy + oy
         xmin = x if xmin is None else jnp.minimum(xmin, x)
-    return jnp.clip(jnp.floor((xmin - 0.1) * 0.5), 0, 8).astype(jnp.int32), ox, oy
+        ymin = y if ymin is None else jnp.minimum(ymin, y)
+    return jnp.clip(jnp.floor((xmin - 0.1) * 0.5), 0, 8).astype(jnp.int32), ox, oy, ymin
+
+
+# A body whose lowest vertex is this far above both of its edges' highest end cannot produce a manifold point
+# (Box2D's edge-polygon manifold reaches 2 polygon radii = 0.02 m); the rest is margin.
+_NEAR = 0.1
+
+
+def _manifolds(ends, poses):
+    """The 6 slots' manifolds (one trace for all slots: vmap over slots, shapes padded), leaves `[6]`; slots
+    without points hold `collision.EMPTY`'s values, so that a far-away agent's result is the same either way."""
+    shapes = shape_data([SHAPES[s // 2] for s in range(6)])
+    fn = lambda v1, v2, pose, sh: collide_edge_polygon(v1, v2, *pose, sh.vertices, sh.normals,  # noqa: E731
+                                                       sh.centroid, sh.count)
+    m = jax.vmap(fn)(ends[0], ends[1], poses, shapes)
+    return jax.tree.map(lambda x, e: jnp.where(m.count > 0, x, e), m, _no_manifolds())
+
+
+def _no_manifolds():
+    return jax.tree.map(lambda e: jnp.full((6,), e), EMPTY)
 
 
 def collide(bodies, old: Contacts, terrain_y):
@@ -75,21 +98,19 @@ def collide(bodies, old: Contacts, terrain_y):
     `terrain_y` is `[11]` float32, the terrain vertex heights at x = 0, 2, ..., 20 m. `end[s]` flags old slot s,
     `begin[s]` new slot s.
     """
-    poses, edges = [], []
+    poses, edges, near = [], [], []
     for b, (body, shape) in enumerate(zip(bodies, SHAPES)):
         cos, sin = jnp.cos(body.a), jnp.sin(body.a)
-        k, ox, oy = _first_edge(body, cos, sin, shape)
+        k, ox, oy, ymin = _first_edge(body, cos, sin, shape)
+        near.append(ymin < jnp.maximum(jnp.maximum(terrain_y[k], terrain_y[k + 1]), terrain_y[k + 2]) + _NEAR)
         for j in range(2):
             poses.append((ox, oy, cos, sin))
             edges.append(k + j)
     ends = _edge_ends(jnp.stack(edges), terrain_y)
-
-    # One trace for all 6 slots (vmap over slots, shapes padded): keeps the compiled program small.
-    shapes = shape_data([SHAPES[s // 2] for s in range(6)])
-    fn = lambda v1, v2, pose, sh: collide_edge_polygon(v1, v2, *pose, sh.vertices, sh.normals,  # noqa: E731
-                                                       sh.centroid, sh.count)
     stacked = tuple(jnp.stack([p[i] for p in poses]) for i in range(4))
-    manifolds = _unstack(jax.vmap(fn)(ends[0], ends[1], stacked, shapes), 6)
+    # Most agents fly well above the ground: only those near it pay for the manifolds, also when batched.
+    manifolds = _unstack(sparse.branch(jnp.any(jnp.stack(near)), lambda ops: _manifolds(*ops),
+                                       lambda ops: _no_manifolds(), (ends, stacked), width=0.25), 6)
 
     fields = {f: [] for f in ("n1", "n2", "t1", "t2")}
     begin, touching_new = [], []
@@ -226,15 +247,34 @@ def _unstack(tree, n):
     return [jax.tree.map(lambda x: x[i], tree) for i in range(n)]
 
 
+def _slot_edges(contacts: Contacts, terrain_y):
+    """The two slots' ((x1, y1), (x2, y2)) edge ends per body, each leaf `[3]`."""
+    edges = jax.tree.map(lambda x: x.reshape(3, 2), _edge_ends(contacts.edge, terrain_y))
+    return tuple(jax.tree.map(lambda x: x[:, j], edges) for j in range(2))
+
+
 def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations):
     """Continuous collision for each body (`toi.resolve`, one trace for all three bodies via padded shapes).
 
     `start`, `end`: the bodies before and after the discrete solve. Returns (bodies, contacts, begin [6], end [6])
-    with the events of slot 2 * body + j.
+    with the events of slot 2 * body + j. Only agents whose sweep may hit an edge (`toi.may_hit`, a few per
+    thousand steps) pay for the root finder and the sub-step, also when batched (`envs.sparse.branch`).
     """
+    slot_edges = _slot_edges(contacts, terrain_y)
+    hit = jax.vmap(lambda s0, s1, sh, e: jax.vmap(lambda e: toi.may_hit(s0, s1, sh, *e))(
+        jax.tree.map(lambda *x: jnp.stack(x), *e)))(_stack(*start), _stack(*end), shape_data(SHAPES), slot_edges)
+    return sparse.branch(jnp.any(hit), lambda ops: _resolve(*ops), lambda ops: _no_event(*ops),
+                         (start, end, contacts, terrain_y, velocity_iterations))
+
+
+def _no_event(start, end, contacts: Contacts, terrain_y, velocity_iterations):
+    del start, terrain_y, velocity_iterations
+    return end, contacts, jnp.zeros((6,), bool), jnp.zeros((6,), bool)
+
+
+def _resolve(start, end, contacts: Contacts, terrain_y, velocity_iterations):
+    slot_edges = _slot_edges(contacts, terrain_y)
     by_body = lambda x: x.reshape(3, 2)  # noqa: E731
-    edges = jax.tree.map(by_body, _edge_ends(contacts.edge, terrain_y))
-    slot_edges = tuple(jax.tree.map(lambda x: x[:, j], edges) for j in range(2))
     fn = lambda s0, s1, sh, old, e: toi.resolve(s0, s1, sh, old, e, velocity_iterations)  # noqa: E731
     bodies, updates, begin, ended = jax.vmap(fn)(_stack(*start), _stack(*end), shape_data(SHAPES),
                                                  jax.tree.map(by_body, contacts), slot_edges)

@@ -70,14 +70,28 @@ def _sweep(b0: Body, b1: Body, t):
     return (1.0 - t) * b0.x + t * b1.x, (1.0 - t) * b0.y + t * b1.y, (1.0 - t) * b0.a + t * b1.a
 
 
+def _ends(b0: Body, b1: Body, shape: Shape, v1, v2):
+    """Core distances at the start and end of the sweep, and b2TimeOfImpact's two cases that are not "no event":
+    (s1, s2, touching at the start, crossing into the target during the step)."""
+    s1, s2 = jax.vmap(lambda t: signed_distance(*_sweep(b0, b1, t), shape, v1, v2))(jnp.array([0.0, 1.0]))
+    touching0 = (s1 > 0.0) & (s1 < TARGET + TOLERANCE)
+    search = (s1 >= TARGET + TOLERANCE) & (s2 <= TARGET - TOLERANCE)
+    return s1, s2, touching0, search
+
+
+def may_hit(b0: Body, b1: Body, shape: Shape, v1, v2):
+    """Whether the sweep from b0 to b1 can have a TOI event against edge v1-v2 (alpha < 1): the cheap test that
+    lets the root finder and the sub-step run only for the few agents that need them."""
+    _, _, touching0, search = _ends(b0, b1, shape, v1, v2)
+    return touching0 | search
+
+
 def time_of_impact(b0: Body, b1: Body, shape: Shape, v1, v2):
     """alpha in [0, 1) of the first approach to TARGET core distance, or 1.0 (none), as b2TimeOfImpact decides
     it: no event if the cores overlap at the start or stay near the target; otherwise its bisection/secant root
     finder, stopping within TOLERANCE of the target."""
     dist = lambda t: signed_distance(*_sweep(b0, b1, t), shape, v1, v2)  # noqa: E731
-    s1, s2 = jax.vmap(dist)(jnp.array([0.0, 1.0]))
-    touching0 = (s1 > 0.0) & (s1 < TARGET + TOLERANCE)
-    search = (s1 >= TARGET + TOLERANCE) & (s2 <= TARGET - TOLERANCE)
+    s1, s2, touching0, search = _ends(b0, b1, shape, v1, v2)
 
     def cond(c):
         i, found, *_ = c

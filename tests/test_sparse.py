@@ -1,0 +1,69 @@
+"""`envs.sparse.branch`: batched, it must give every agent exactly what its own `cond` would."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs import sparse
+
+
+def expensive(ops):
+    x, scale = ops
+    # NaN for the agents that do not need it (x < 0.5): a padding lane that leaked into the result would show.
+    return {"y": jnp.sqrt(x - 0.5) * scale, "n": jnp.int32(1)}
+
+
+def cheap(ops):
+    x, _ = ops
+    return {"y": -x, "n": jnp.int32(0)}
+
+
+def per_agent(x, scale):
+    return [jax.lax.cond(xi >= 0.5, expensive, cheap, (xi, scale)) for xi in x]
+
+
+@pytest.mark.parametrize("width", [1, 3, 32, 0.25, 1.0])
+def test_batched_equals_cond_per_agent(width):
+    x = jax.random.uniform(jax.random.PRNGKey(0), (37,))
+    scale = jnp.float32(3.0)  # an unbatched operand
+    out = jax.jit(jax.vmap(lambda xi, s: sparse.branch(xi >= 0.5, expensive, cheap, (xi, s), width=width),
+                           in_axes=(0, None)))(x, scale)
+    ref = per_agent(x, scale)
+    np.testing.assert_array_equal(out["y"], np.array([r["y"] for r in ref]))
+    np.testing.assert_array_equal(out["n"], np.array([r["n"] for r in ref]))
+    assert not np.isnan(np.asarray(out["y"])).any()
+
+
+@pytest.mark.parametrize("needed", [True, False])
+def test_all_or_none_needed(needed):
+    x = jnp.linspace(0.6, 1.0, 10)
+    out = jax.vmap(lambda xi: sparse.branch(jnp.bool_(needed), expensive, cheap, (xi, 1.0)))(x)
+    want = np.sqrt(np.asarray(x) - 0.5) if needed else -np.asarray(x)
+    np.testing.assert_allclose(out["y"], want, rtol=1e-6)
+
+
+def test_unbatched_call_is_a_cond():
+    out = jax.jit(lambda x: sparse.branch(x >= 0.5, expensive, cheap, (x, 2.0)))(jnp.float32(0.75))
+    assert float(out["y"]) == pytest.approx(2.0 * 0.5)
+    assert int(out["n"]) == 1
+
+
+def test_nested_vmap_and_scan():
+    """Inside a scanned step, under two vmaps (seeds x agents), as rollouts use it."""
+    x = jax.random.uniform(jax.random.PRNGKey(1), (3, 20))
+
+    def step(carry, _):
+        new = sparse.branch(carry >= 0.5, lambda c: c * 0.9, lambda c: c + 0.2, carry, width=4)
+        return new, new
+
+    run = jax.jit(jax.vmap(jax.vmap(lambda x0: jax.lax.scan(step, x0, None, length=6)[1])))
+    out = np.asarray(run(x))
+    ref = np.empty_like(out)
+    for i in range(3):
+        for j in range(20):
+            c = np.float32(x[i, j])
+            for t in range(6):
+                c = np.float32(c * np.float32(0.9)) if c >= 0.5 else np.float32(c + np.float32(0.2))
+                ref[i, j, t] = c
+    np.testing.assert_allclose(out, ref, rtol=1e-6)
