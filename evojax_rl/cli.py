@@ -177,11 +177,12 @@ def cmd_eval(args) -> int:
     import jax
     import numpy as np
 
-    from evojax_rl.rollout import evaluate
+    from evojax_rl import settings
+    from evojax_rl.rollout import episode_returns
 
-    keys = jax.random.split(jax.random.key(args.seed), args.episodes)
-    one = jax.jit(lambda k: evaluate(k, jax.numpy.asarray(genome)[None], env, spec, compaction=()).returns[0])
-    jax_returns = np.asarray(jax.lax.map(one, keys))
+    skip_done = settings.resolve(env_id)["eval.skip_done"]  # the env's tuned choice: it changes no result
+    run = jax.jit(lambda k, g: episode_returns(k, g, env, spec, args.episodes, skip_done=skip_done)[0])
+    jax_returns = np.asarray(run(jax.random.key(args.seed), jax.numpy.asarray(genome)[None]))
     results = [{"env_id": env_id, "backend": "jax", "episodes": args.episodes,
                 "mean_return": float(jax_returns.mean()), "std_return": float(jax_returns.std())}]
     if args.gym:

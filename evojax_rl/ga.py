@@ -63,6 +63,7 @@ class GAConfig:
       common_episodes: every agent of a generation plays the same episodes.
       compaction: shrink factors of the running-lane buffer during evaluation (`evojax_rl.rollout`); each level
         compiles the env step once more, so an env with a large step (LunarLander) may turn it off with ().
+      skip_done: step only running lanes during evaluation (one compilation; for envs with an expensive step).
     """
 
     policy: PolicySpec
@@ -87,6 +88,7 @@ class GAConfig:
     chunk: int = 4096
     common_episodes: bool = True
     compaction: tuple[int, ...] = (8, 8)
+    skip_done: bool = False
 
     def __post_init__(self):
         def fail(field, value, allowed):
@@ -367,7 +369,8 @@ def step(state: GAState, config: GAConfig, params: GAParams, task: Task) -> tupl
     stats = evaluate(k_eval, population, task.env, config.policy, env_params=task.env_params,
                      episodes=config.episodes, chunk=config.chunk,
                      horizon=horizon(state, config, task.env.time_limit), common=config.common_episodes,
-                     shaping=task.shaping, mesh=task.mesh, compaction=config.compaction)
+                     shaping=task.shaping, mesh=task.mesh, compaction=config.compaction,
+                     skip_done=config.skip_done)
     fitness = selection_ops.finite_or_worst(stats.returns)
     metrics = dict(
         best=jnp.max(fitness),

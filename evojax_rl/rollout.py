@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import Mesh, PartitionSpec
 
+from envs import sparse
 from envs.core import Env
 from evojax_rl.policy import PolicySpec, apply, unflatten
 
@@ -34,6 +35,7 @@ class RolloutStats:
 
     Attributes:
       returns: `[pop]` mean episode return (the unshaped fitness).
+      episode_returns: `[pop, episodes]` the return of each episode.
       lengths: `[pop]` mean episode length in env steps.
       obs_min, obs_max: `[pop, obs_size]` per-dimension extremes of every observation the agent saw.
       real_steps: `int32 [pop]` env steps taken while the agent's episodes were running (summed over episodes).
@@ -41,6 +43,7 @@ class RolloutStats:
     """
 
     returns: jax.Array
+    episode_returns: jax.Array
     lengths: jax.Array
     obs_min: jax.Array
     obs_max: jax.Array
@@ -55,12 +58,41 @@ def _episode_keys(key: jax.Array, agents: int, episodes: int, common: bool) -> j
     return jax.random.split(key, agents * episodes).reshape(agents, episodes)
 
 
-def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k_step, shaping, stop_at):
+def _lane_step(env: Env, skip_done: bool):
+    """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
+
+    One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
+    whole buffer. With `skip_done`, a finished lane keeps its observation and state and costs nothing: running
+    lanes are stepped in buffers of a quarter of the lanes (`envs.sparse.branch`).
+    """
+
+    def live(ops):
+        key, state, action, _, params = ops
+        return env.step(key, state, action, params)
+
+    def frozen(ops):
+        _, state, _, obs, _ = ops
+        _, _, reward, terminated, truncated = jax.eval_shape(live, ops)
+        return (obs, state, jnp.zeros(reward.shape, reward.dtype), jnp.ones(terminated.shape, terminated.dtype),
+                jnp.zeros(truncated.shape, truncated.dtype))
+
+    def one(key, state, action, obs, done, params):
+        ops = (key, state, action, obs, params)
+        return sparse.branch(~done, live, frozen, ops, width=0.25) if skip_done else live(ops)
+
+    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
+
+
+def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k_step, shaping, stop_at,
+                skip_done: bool):
     """Steps the lanes of carry `c` (arrays `[P, B, ...]`: agent `p`'s layers drive its `B` lanes) until the
     horizon, or until at most `stop_at` lanes are still running."""
-    step = jax.vmap(jax.vmap(env.step, in_axes=(0, 0, 0, None)), in_axes=(0, 0, 0, None))
+    step = _lane_step(env, skip_done)
     fold = jax.vmap(jax.vmap(jax.random.fold_in, in_axes=(None, 0)), in_axes=(None, 0))
     lanes = c["done"].size
+    grid = c["done"].shape
+    flat = lambda tree: jax.tree.map(lambda x: x.reshape(lanes, *x.shape[len(grid):]), tree)  # noqa: E731
+    unflat = lambda tree: jax.tree.map(lambda x: x.reshape(*grid, *x.shape[1:]), tree)  # noqa: E731
 
     def cond(c):
         return (c["t"] < horizon) & (jnp.sum(~c["done"]) > stop_at)
@@ -69,7 +101,8 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
         action = apply(spec, layers, c["obs"])
         # A lane's env key depends only on (time, lane id), so compaction does not change any episode.
         keys = fold(jax.random.fold_in(k_step, c["t"]), c["lane"])
-        obs, state, reward, terminated, truncated = step(keys, c["state"], action, env_params)
+        out = step(*flat((keys, c["state"], action, c["obs"], c["done"])), env_params)
+        obs, state, reward, terminated, truncated = unflat(out)
         if shaping is not None:
             reward = shaping(c["obs"], action, reward, obs)
         alive = ~c["done"]
@@ -77,7 +110,7 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
         return dict(
             c,
             t=c["t"] + 1,
-            computed=c["computed"] + lanes,
+            computed=c["computed"] + (jnp.sum(alive, dtype=jnp.int32) if skip_done else lanes),
             obs=obs,
             state=state,
             done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
@@ -123,7 +156,8 @@ def _run_compacting(c, genomes, factors: tuple[int, ...], **kwargs):
 
 def _rollout_chunk(key, genomes, *, env: Env, env_params, episodes: int, common: bool, compaction: tuple[int, ...],
                    **kwargs):
-    """Runs `genomes [C, D]` for `episodes` each; returns per-agent sums over episodes and the steps computed."""
+    """Runs `genomes [C, D]` for `episodes` each; returns per-episode returns `[C, episodes]`, per-agent sums
+    of lengths and extremes over episodes, and the steps computed."""
     agents = genomes.shape[0]
     k_reset, k_step = jax.random.split(key)
     reset_keys = _episode_keys(k_reset, agents, episodes, common)
@@ -134,7 +168,7 @@ def _rollout_chunk(key, genomes, *, env: Env, env_params, episodes: int, common:
                  lane=jnp.arange(agents * episodes).reshape(shape),
                  agent=jnp.broadcast_to(jnp.arange(agents)[:, None], shape))
     c = _run_compacting(carry, genomes, compaction, env=env, env_params=env_params, k_step=k_step, **kwargs)
-    sums = (jnp.sum(c["ret"], 1), jnp.sum(c["length"], 1), jnp.min(c["lo"], 1), jnp.max(c["hi"], 1))
+    sums = (c["ret"], jnp.sum(c["length"], 1), jnp.min(c["lo"], 1), jnp.max(c["hi"], 1))
     return sums, c["computed"]
 
 
@@ -151,7 +185,8 @@ def _evaluate_local(key, population, *, chunk: int, episodes: int, **kwargs):
     (ret, length, lo, hi), computed = jax.lax.map(lambda a: run(a[0], a[1]), (keys, chunks))
     unpad = lambda x: x.reshape(padded, *x.shape[2:])[:n]
     return RolloutStats(
-        returns=unpad(ret) / episodes,
+        returns=jnp.mean(unpad(ret), 1),
+        episode_returns=unpad(ret),
         lengths=unpad(length).astype(jnp.float32) / episodes,
         obs_min=unpad(lo),
         obs_max=unpad(hi),
@@ -174,6 +209,7 @@ def evaluate(
     shaping: Optional[Shaping] = None,
     mesh: Optional[Mesh] = None,
     compaction: tuple[int, ...] = (8, 8),
+    skip_done: bool = False,
 ) -> RolloutStats:
     """Evaluates every agent of `population [pop, D]` on `episodes` episodes of `env`.
 
@@ -188,12 +224,15 @@ def evaluate(
       mesh: a 1-D `jax.sharding.Mesh` with axis `"pop"`; `pop` must divide by its size.
       compaction: shrink factors of the running-lane buffer (see `_run_compacting`); () turns compaction off.
         It changes no result, only how many masked steps are computed.
+      skip_done: step only the running lanes, every step (`_lane_step`): for envs whose step is expensive, where
+        it costs one trace of the step rather than one per compaction level. It changes no result;
+        `computed_steps` then counts running lanes only (the buffers' padding lanes are not counted).
     """
     env_params = env.default_params if env_params is None else env_params
     horizon = env.time_limit if horizon is None else horizon
     local = functools.partial(_evaluate_local, env=env, env_params=env_params, spec=spec, episodes=episodes,
                               chunk=chunk, horizon=horizon, common=common, shaping=shaping,
-                              compaction=tuple(compaction))
+                              compaction=tuple(compaction), skip_done=skip_done)
     if mesh is None or mesh.size == 1:
         return local(key, population)
     pop = PartitionSpec(POP_AXIS)
@@ -207,3 +246,13 @@ def evaluate(
     # across devices; no collective is used, so the replication check has nothing to protect.
     return jax.shard_map(sharded, mesh=mesh, in_specs=(PartitionSpec(), pop), out_specs=pop,
                          check_vma=False)(key, population)
+
+
+def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySpec, episodes: int, *, env_params=None,
+                    chunk: int = 4096, skip_done: bool = False) -> jax.Array:
+    """`[n, episodes]` returns of `genomes [n, D]` on the same `episodes` random episodes for every genome (so
+    candidates are compared on equal terms), all in one lockstep rollout of about `chunk` lanes at a time
+    (for champion checks and `evojax-rl eval`). No lane compaction: it would compile the env again."""
+    stats = evaluate(key, genomes, env, spec, env_params=env_params, episodes=episodes,
+                     chunk=max(1, chunk // episodes), common=True, compaction=(), skip_done=skip_done)
+    return stats.episode_returns

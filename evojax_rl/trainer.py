@@ -20,7 +20,7 @@ from envs.core import Env
 from evojax_rl import ga
 from evojax_rl.ga import GAConfig, GAParams, GAState, Task
 from evojax_rl.operators import elites
-from evojax_rl.rollout import Shaping, evaluate
+from evojax_rl.rollout import Shaping, episode_returns
 from evojax_rl.settings import Termination
 from evojax_rl.sharding import default_mesh, replicated, state_shardings
 
@@ -56,14 +56,12 @@ class Result:
 
 
 def make_evaluator(task: Task, config: GAConfig, episodes: int):
-    """A jitted `(key, genomes [n, D]) -> [n, episodes] returns` on fresh episodes, one per key split."""
+    """A jitted `(key, genomes [n, D]) -> [n, episodes] returns`, every genome on the same fresh episodes
+    (`rollout.episode_returns`)."""
 
     def run(key, genomes):
-        keys = jax.random.split(key, episodes)
-        # No lane compaction: a handful of candidates gains nothing from it, and it would compile the env again.
-        one = lambda k: evaluate(k, genomes, task.env, config.policy, env_params=task.env_params, episodes=1,
-                                 chunk=config.chunk, common=True, compaction=()).returns
-        return jax.lax.map(one, keys).T
+        return episode_returns(key, genomes, task.env, config.policy, episodes, env_params=task.env_params,
+                               chunk=config.chunk, skip_done=config.skip_done)
 
     return jax.jit(run)
 

@@ -1,4 +1,4 @@
-"""Lockstep evaluation: masking, chunking, compaction and sharding change no result."""
+"""Lockstep evaluation: masking, chunking, compaction, skipping done lanes and sharding change no result."""
 
 import jax
 import numpy as np
@@ -30,11 +30,14 @@ def test_compaction_chunks_and_sharding_change_no_result(env_id):
     plain = run(compaction=())
     _same(plain, run())
     _same(plain, run(chunk=64, compaction=(4, 4)))
+    _same(plain, run(compaction=(), skip_done=True))
     mesh = default_mesh(256)
     assert mesh is not None and mesh.size == 2
     _same(plain, run(mesh=mesh))
     compacted, masked = int(run().computed_steps.sum()), int(plain.computed_steps.sum())
     assert compacted < masked if env_id == "CartPole-v1" else compacted <= masked  # random cars all time out
+    skipped = run(compaction=(), skip_done=True)
+    assert int(skipped.computed_steps.sum()) == int(skipped.real_steps.sum())
 
 
 def test_returns_match_a_sequential_episode_by_episode_loop():
