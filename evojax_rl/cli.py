@@ -180,8 +180,9 @@ def cmd_eval(args) -> int:
     from evojax_rl import settings
     from evojax_rl.rollout import episode_returns
 
-    skip_done = settings.resolve(env_id)["eval.skip_done"]  # the env's tuned choice: it changes no result
-    run = jax.jit(lambda k, g: episode_returns(k, g, env, spec, args.episodes, skip_done=skip_done)[0])
+    tuned = settings.resolve(env_id)  # the env's tuned evaluation schedule: it changes no result, only the speed
+    run = jax.jit(lambda k, g: episode_returns(k, g, env, spec, args.episodes, chunk=tuned["eval.chunk"],
+                                               skip_done=tuned["eval.skip_done"], refill=tuned["eval.refill"])[0])
     jax_returns = np.asarray(run(jax.random.key(args.seed), jax.numpy.asarray(genome)[None]))
     results = [{"env_id": env_id, "backend": "jax", "episodes": args.episodes,
                 "mean_return": float(jax_returns.mean()), "std_return": float(jax_returns.std())}]

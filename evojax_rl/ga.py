@@ -64,6 +64,7 @@ class GAConfig:
       compaction: shrink factors of the running-lane buffer during evaluation (`evojax_rl.rollout`); each level
         compiles the env step once more, so an env with a large step (LunarLander) may turn it off with ().
       skip_done: step only running lanes during evaluation (one compilation; for envs with an expensive step).
+      refill: evaluate each device's episodes as a queue over `chunk * episodes` lanes (`rollout.evaluate`).
     """
 
     policy: PolicySpec
@@ -89,6 +90,7 @@ class GAConfig:
     common_episodes: bool = True
     compaction: tuple[int, ...] = (8, 8)
     skip_done: bool = False
+    refill: bool = False
 
     def __post_init__(self):
         def fail(field, value, allowed):
@@ -370,7 +372,7 @@ def step(state: GAState, config: GAConfig, params: GAParams, task: Task) -> tupl
                      episodes=config.episodes, chunk=config.chunk,
                      horizon=horizon(state, config, task.env.time_limit), common=config.common_episodes,
                      shaping=task.shaping, mesh=task.mesh, compaction=config.compaction,
-                     skip_done=config.skip_done)
+                     skip_done=config.skip_done, refill=config.refill)
     fitness = selection_ops.finite_or_worst(stats.returns)
     metrics = dict(
         best=jnp.max(fitness),

@@ -39,7 +39,8 @@ class RolloutStats:
       lengths: `[pop]` mean episode length in env steps.
       obs_min, obs_max: `[pop, obs_size]` per-dimension extremes of every observation the agent saw.
       real_steps: `int32 [pop]` env steps taken while the agent's episodes were running (summed over episodes).
-      computed_steps: `int32 [devices * chunks]` env steps computed, masked ones included, per chunk.
+      computed_steps: `int32 [devices * chunks]` env steps computed, masked ones included, per chunk (per device
+        with `refill`).
     """
 
     returns: jax.Array
@@ -172,25 +173,107 @@ def _rollout_chunk(key, genomes, *, env: Env, env_params, episodes: int, common:
     return sums, c["computed"]
 
 
-def _evaluate_local(key, population, *, chunk: int, episodes: int, **kwargs):
-    """Evaluates `population [n, D]` chunk after chunk on one device; returns `RolloutStats`."""
+def _run_refilling(keys, genomes, *, env: Env, env_params, spec: PolicySpec, episodes: int, chunk: int, horizon,
+                   common: bool, shaping, skip_done: bool):
+    """Runs the `n * episodes` episodes of `genomes [n, D]` as a queue over `chunk * episodes` lanes: a lane whose
+    episode ends starts the next queued episode in the same step, so lanes stay busy until the queue is empty.
+
+    Each episode gets the reset key, step keys and lane id it has in the chunked schedule (`keys [chunks]`: the
+    chunks' keys), so the results are the same. Returns (returns `[n, episodes]`, length sums `[n]`, extremes
+    `[n, O]` x 2, steps computed `[1]`).
+    """
+    n = genomes.shape[0]
+    items, per_chunk = n * episodes, chunk * episodes
+    k_reset, k_step = jax.vmap(jax.random.split, out_axes=1)(keys)
+
+    def per_item(k):  # [chunks, chunk, episodes, ...] -> queue order
+        return k.reshape(-1, *k_step.shape[1:])[:items]
+
+    reset_keys = per_item(jax.vmap(lambda k: _episode_keys(k, chunk, episodes, common))(k_reset))
+    step_keys = per_item(jnp.broadcast_to(k_step[:, None, None], (*k_step.shape[:1], chunk, episodes,
+                                                                  *k_step.shape[1:])))
+    lane_ids = jnp.arange(items) % per_chunk
+    width = min(per_chunk, items)
+    step = _lane_step(env, skip_done)
+
+    # Every episode's reset, computed up front in one batch (a reset costs more than half a LunarLander step;
+    # per step only the few lanes that start an episode gather theirs).
+    starts = jax.vmap(env.reset, in_axes=(0, None))(reset_keys, env_params)
+
+    def start(item):
+        """Reset observations, states and genomes `[width, ...]` for queue positions `item` (idle past the end)."""
+        safe = jnp.minimum(item, items - 1)
+        obs, state = jax.tree.map(lambda x: x[safe], starts)
+        return obs, state, genomes[safe // episodes]
+
+    def body(c):
+        active = c["item"] < items
+        safe = jnp.minimum(c["item"], items - 1)
+        action = apply(spec, unflatten(spec, c["genome"]), c["obs"][:, None])[:, 0]
+        key = jax.vmap(lambda k, t, lane: jax.random.fold_in(jax.random.fold_in(k, t), lane))(
+            step_keys[safe], c["t"], lane_ids[safe])
+        obs, state, reward, terminated, truncated = step(key, c["state"], action, c["obs"], ~active, env_params)
+        if shaping is not None:
+            reward = shaping(c["obs"], action, reward, obs)
+        seen = active[:, None]
+        ret = c["ret"] + jnp.where(active, reward, 0.0)
+        length = c["length"] + active.astype(jnp.int32)
+        lo = jnp.where(seen, jnp.minimum(c["lo"], obs), c["lo"])
+        hi = jnp.where(seen, jnp.maximum(c["hi"], obs), c["hi"])
+        ended = active & (terminated | truncated | (c["t"] + 1 >= horizon))
+        slot = jnp.where(ended, c["item"], items)  # lanes still running write out of bounds: dropped
+        results = {k: c["results"][k].at[slot].set(v, mode="drop")
+                   for k, v in dict(ret=ret, length=length, lo=lo, hi=hi).items()}
+        item = jnp.where(ended, c["next"] + jnp.cumsum(ended) - 1, c["item"])
+        fresh = lambda new, old: jnp.where(ended.reshape(-1, *[1] * (old.ndim - 1)), new, old)  # noqa: E731
+        obs, state, genome = jax.tree.map(fresh, start(item), (obs, state, c["genome"]))
+        return dict(
+            next=c["next"] + jnp.sum(ended, dtype=jnp.int32),
+            computed=c["computed"] + (jnp.sum(active, dtype=jnp.int32) if skip_done else width),
+            item=item, t=jnp.where(ended, 0, c["t"] + 1),
+            obs=obs, state=state, genome=genome,
+            ret=jnp.where(ended, 0.0, ret), length=jnp.where(ended, 0, length),
+            lo=fresh(obs, lo), hi=fresh(obs, hi), results=results,
+        )
+
+    item = jnp.arange(width, dtype=jnp.int32)
+    obs, state, genome = start(item)
+    zeros = jnp.zeros((items,), jnp.float32)
+    carry = dict(next=jnp.int32(width), computed=jnp.int32(0), item=item, t=jnp.zeros((width,), jnp.int32),
+                 obs=obs, state=state, genome=genome, ret=jnp.zeros((width,), jnp.float32),
+                 length=jnp.zeros((width,), jnp.int32), lo=obs, hi=obs,
+                 results=dict(ret=zeros, length=zeros.astype(jnp.int32), lo=jnp.zeros((items, obs.shape[-1])),
+                              hi=jnp.zeros((items, obs.shape[-1]))))
+    c = jax.lax.while_loop(lambda c: jnp.any(c["item"] < items), body, carry)
+    per_agent = {k: v.reshape(n, episodes, *v.shape[1:]) for k, v in c["results"].items()}
+    return (per_agent["ret"], jnp.sum(per_agent["length"], 1), jnp.min(per_agent["lo"], 1),
+            jnp.max(per_agent["hi"], 1)), c["computed"][None]
+
+
+def _evaluate_local(key, population, *, chunk: int, episodes: int, refill: bool, **kwargs):
+    """Evaluates `population [n, D]` on one device, chunk after chunk or as one queue (`refill`); returns
+    `RolloutStats`."""
     n, dim = population.shape
     chunk = min(chunk, n)
     padded = -(-n // chunk) * chunk
-    chunks = jnp.pad(population, ((0, padded - n), (0, 0))).reshape(padded // chunk, chunk, dim)
     keys = jax.random.split(key, padded // chunk)
     if kwargs["common"]:
         keys = jnp.broadcast_to(key, keys.shape)  # the same episodes in every chunk
-    run = functools.partial(_rollout_chunk, episodes=episodes, **kwargs)
-    (ret, length, lo, hi), computed = jax.lax.map(lambda a: run(a[0], a[1]), (keys, chunks))
-    unpad = lambda x: x.reshape(padded, *x.shape[2:])[:n]
+    if refill:
+        kwargs.pop("compaction")
+        (ret, length, lo, hi), computed = _run_refilling(keys, population, episodes=episodes, chunk=chunk, **kwargs)
+    else:
+        chunks = jnp.pad(population, ((0, padded - n), (0, 0))).reshape(padded // chunk, chunk, dim)
+        run = functools.partial(_rollout_chunk, episodes=episodes, **kwargs)
+        sums, computed = jax.lax.map(lambda a: run(a[0], a[1]), (keys, chunks))
+        ret, length, lo, hi = (x.reshape(padded, *x.shape[2:])[:n] for x in sums)
     return RolloutStats(
-        returns=jnp.mean(unpad(ret), 1),
-        episode_returns=unpad(ret),
-        lengths=unpad(length).astype(jnp.float32) / episodes,
-        obs_min=unpad(lo),
-        obs_max=unpad(hi),
-        real_steps=unpad(length),
+        returns=jnp.mean(ret, 1),
+        episode_returns=ret,
+        lengths=length.astype(jnp.float32) / episodes,
+        obs_min=lo,
+        obs_max=hi,
+        real_steps=length,
         computed_steps=computed.astype(jnp.int32),
     )
 
@@ -210,6 +293,7 @@ def evaluate(
     mesh: Optional[Mesh] = None,
     compaction: tuple[int, ...] = (8, 8),
     skip_done: bool = False,
+    refill: bool = False,
 ) -> RolloutStats:
     """Evaluates every agent of `population [pop, D]` on `episodes` episodes of `env`.
 
@@ -227,12 +311,16 @@ def evaluate(
       skip_done: step only the running lanes, every step (`_lane_step`): for envs whose step is expensive, where
         it costs one trace of the step rather than one per compaction level. It changes no result;
         `computed_steps` then counts running lanes only (the buffers' padding lanes are not counted).
+      refill: run each device's episodes as a queue over `chunk * episodes` lanes (`_run_refilling`): a lane
+        whose episode ends starts the next one, so no lane idles until the queue runs dry and the slowest
+        episode of a chunk no longer holds up the rest. It changes no result; `compaction` is then unused and
+        `computed_steps` has one entry per device.
     """
     env_params = env.default_params if env_params is None else env_params
     horizon = env.time_limit if horizon is None else horizon
     local = functools.partial(_evaluate_local, env=env, env_params=env_params, spec=spec, episodes=episodes,
                               chunk=chunk, horizon=horizon, common=common, shaping=shaping,
-                              compaction=tuple(compaction), skip_done=skip_done)
+                              compaction=tuple(compaction), skip_done=skip_done, refill=refill)
     if mesh is None or mesh.size == 1:
         return local(key, population)
     pop = PartitionSpec(POP_AXIS)
@@ -249,10 +337,11 @@ def evaluate(
 
 
 def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySpec, episodes: int, *, env_params=None,
-                    chunk: int = 4096, skip_done: bool = False) -> jax.Array:
+                    chunk: int = 4096, skip_done: bool = False, refill: bool = False) -> jax.Array:
     """`[n, episodes]` returns of `genomes [n, D]` on the same `episodes` random episodes for every genome (so
     candidates are compared on equal terms), all in one lockstep rollout of about `chunk` lanes at a time
     (for champion checks and `evojax-rl eval`). No lane compaction: it would compile the env again."""
     stats = evaluate(key, genomes, env, spec, env_params=env_params, episodes=episodes,
-                     chunk=max(1, chunk // episodes), common=True, compaction=(), skip_done=skip_done)
+                     chunk=max(1, chunk // episodes), common=True, compaction=(), skip_done=skip_done,
+                     refill=refill)
     return stats.episode_returns

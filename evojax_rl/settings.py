@@ -84,6 +84,7 @@ FIELDS: dict[str, tuple[Any, type, str]] = {
     "eval.common_episodes": (True, bool, "all agents of a generation play the same episodes"),
     "eval.compaction": ([8, 8], list, "shrink factors of the running-lane buffer ([]: off)"),
     "eval.skip_done": (False, bool, "step only running lanes (one compilation; for expensive env steps)"),
+    "eval.refill": (False, bool, "a lane whose episode ends starts the next queued one (no idle lanes)"),
     "eval.episodes": (100, int, "episodes of the target check and the final evaluation"),
     "termination.time_budget": (0.0, float, "wall-clock seconds (0: none)"),
     "termination.target": (None, float, "stop at this evaluated mean return"),
@@ -242,6 +243,7 @@ def build(settings: dict[str, Any], env: Env) -> tuple[GAConfig, GAParams, Termi
         common_episodes=s["eval.common_episodes"],
         compaction=tuple(s["eval.compaction"]),
         skip_done=s["eval.skip_done"],
+        refill=s["eval.refill"],
     )
     params = GAParams(
         crossover_rate=s["crossover.rate"],

@@ -61,7 +61,7 @@ def make_evaluator(task: Task, config: GAConfig, episodes: int):
 
     def run(key, genomes):
         return episode_returns(key, genomes, task.env, config.policy, episodes, env_params=task.env_params,
-                               chunk=config.chunk, skip_done=config.skip_done)
+                               chunk=config.chunk, skip_done=config.skip_done, refill=config.refill)
 
     return jax.jit(run)
 

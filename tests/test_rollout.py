@@ -1,4 +1,5 @@
-"""Lockstep evaluation: masking, chunking, compaction, skipping done lanes and sharding change no result."""
+"""Lockstep evaluation: masking, chunking, compaction, skipping done lanes, refilling lanes and sharding change no
+result."""
 
 import jax
 import numpy as np
@@ -38,6 +39,25 @@ def test_compaction_chunks_and_sharding_change_no_result(env_id):
     assert compacted < masked if env_id == "CartPole-v1" else compacted <= masked  # random cars all time out
     skipped = run(compaction=(), skip_done=True)
     assert int(skipped.computed_steps.sum()) == int(skipped.real_steps.sum())
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0"])
+def test_refilling_lanes_changes_no_result(env_id):
+    env, spec, genomes = _population(env_id, 200)  # not a multiple of the chunk: the queue ends mid-chunk
+    run = lambda **kw: jax.jit(lambda k, g: evaluate(k, g, env, spec, episodes=3, horizon=150, **kw))(
+        jax.random.key(2), genomes)
+    for common in (True, False):
+        masked = run(chunk=64, compaction=(), common=common)
+        refilled = run(chunk=64, refill=True, common=common)
+        _same(masked, refilled)
+        np.testing.assert_array_equal(masked.episode_returns, refilled.episode_returns)
+    _same(masked, run(chunk=64, refill=True, common=False, skip_done=True))
+    mesh = default_mesh(200)
+    _same(run(chunk=64, compaction=(), mesh=mesh), run(chunk=64, refill=True, mesh=mesh))
+    # Every computed step but those of the last, draining lanes is a real one.
+    real, computed = int(refilled.real_steps.sum()), int(refilled.computed_steps.sum())
+    assert computed < int(masked.computed_steps.sum()) if env_id == "CartPole-v1" else computed >= real
+    assert computed - real < 64 * 3 * 150
 
 
 def test_returns_match_a_sequential_episode_by_episode_loop():
