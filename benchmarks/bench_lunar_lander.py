@@ -1,13 +1,15 @@
 """Throughput of the JAX LunarLander-v3 beside Gymnasium's, and speed against fidelity for cheaper solvers.
 
-    python benchmarks/bench_lunar_lander.py [--pops 256 4096 16384] [--steps 100] [--fidelity-seeds 50]
+    python benchmarks/bench_lunar_lander.py [--pops 256 4096 16384] [--chunks 0 256] [--steps 100]
+                                           [--fidelity-seeds 50]
 
 What is measured:
 * JAX: `jit` of a `lax.scan` over `--steps` steps from a keyed reset, Gymnasium's heuristic as the policy
   (vmapped), done-masked: only the steps of agents whose episode is still running are counted ("real" env
   steps). The population is sharded over the host's CPU devices with `jax.shard_map` (this script asks XLA for
   2 host devices, one per core, before importing jax), so each core runs its own half in lockstep. Compile time
-  is timed separately (first call); throughput is the median of `--repeats` timed calls.
+  is timed separately (first call); throughput is the median of `--repeats` timed calls. With `--chunks`, each
+  device also runs its agents in blocks (`lax.map`), the way `evojax_rl.rollout` evaluates a population.
 * Gymnasium: one `LunarLander-v3` in a Python loop with the heuristic policy (and with random actions), resets
   included, in the same run.
 * Speed vs fidelity: the velocity / position iteration counts are dynamic `Params`, so one compiled program
@@ -37,11 +39,15 @@ from envs.lunar_lander import env as E  # noqa: E402
 from envs.lunar_lander import gym_bridge, heuristic, replay  # noqa: E402
 
 
-def make_rollout(steps: int):
-    """(keys [pop, 2], params) -> real env steps, as one sharded, compiled program."""
+def make_rollout(steps: int, chunk: int = 0):
+    """(keys [pop, 2], params) -> real env steps, as one sharded, compiled program.
+
+    `chunk` > 0: each device runs its agents in blocks of `chunk` one after another (`lax.map`), as
+    `evojax_rl.rollout` does; a block's solver state then stays in cache. 0: all of a device's agents at once.
+    """
     mesh = Mesh(np.array(jax.devices()), ("pop",))
 
-    def shard(keys, params):
+    def block(keys, params):
         obs, state = jax.vmap(E.reset, in_axes=(0, None))(keys, params)
 
         def body(carry, t):
@@ -55,7 +61,13 @@ def make_rollout(steps: int):
 
         init = (obs, state, jnp.zeros(keys.shape[0], bool), jnp.int32(0))
         (_, _, _, count), _ = jax.lax.scan(body, init, jnp.arange(steps))
-        return jax.lax.psum(count, "pop")[None]
+        return count
+
+    def shard(keys, params):
+        size = min(chunk, keys.shape[0]) if chunk else keys.shape[0]
+        blocks = keys.reshape(keys.shape[0] // size, size, *keys.shape[1:])
+        counts = jax.lax.map(lambda k: block(k, params), blocks)
+        return jax.lax.psum(jnp.sum(counts), "pop")[None]
 
     fn = jax.shard_map(shard, mesh=mesh, in_specs=(P("pop"), P()), out_specs=P(), check_vma=False)
     return jax.jit(fn)
@@ -117,6 +129,8 @@ def main():
     ap.add_argument("--gym-seconds", type=float, default=5.0)
     ap.add_argument("--fidelity-seeds", type=int, default=50)
     ap.add_argument("--fidelity-pop", type=int, default=4096)
+    ap.add_argument("--chunks", type=int, nargs="+", default=[0, 256],
+                    help="agents per block and device (0: all at once); one table row per pop and chunk")
     args = ap.parse_args()
 
     print(f"devices: {jax.devices()}")
@@ -124,17 +138,22 @@ def main():
     gym_r = time_gym("random", args.gym_seconds)
     print(f"gymnasium LunarLander-v3, 1 process: heuristic {gym_h:,.0f} steps/s, random {gym_r:,.0f} steps/s")
 
-    rollout = make_rollout(args.steps)
     params = E.Params()
-    print("\npop | real env-steps/s | ratio vs gym (heuristic) | compile+first call s | median call s")
-    for pop in args.pops:
-        sps, compile_s, wall, count = time_jax(rollout, pop, params, args.repeats)
-        print(f"{pop} | {sps:,.0f} | {sps / gym_h:.1f}x | {compile_s:.1f} | {wall:.2f} ({count} real steps)")
-
+    print("\npop | chunk | real env-steps/s | ratio vs gym (heuristic) | compile+first call s | median call s")
+    for chunk in args.chunks:
+        rollout = make_rollout(args.steps, chunk)
+        for pop in args.pops:
+            sps, compile_s, wall, count = time_jax(rollout, pop, params, args.repeats)
+            print(f"{pop} | {chunk or 'all'} | {sps:,.0f} | {sps / gym_h:.1f}x | {compile_s:.1f} | {wall:.2f} "
+                  f"({count} real steps)", flush=True)
+    if args.fidelity_seeds < 1:
+        return
+    rollout = make_rollout(args.steps, args.chunks[-1])
     settings = [(180, 60), (100, 60), (50, 20), (20, 10), (10, 5)]
     plist = [E.Params(velocity_iterations=v, position_iterations=p) for v, p in settings]
     fid = fidelity(range(args.fidelity_seeds), plist)
-    print(f"\nspeed vs fidelity (pop {args.fidelity_pop}; heuristic replay of seeds 0..{args.fidelity_seeds - 1})")
+    print(f"\nspeed vs fidelity (pop {args.fidelity_pop}, chunk {args.chunks[-1] or 'all'}; heuristic replay of "
+          f"seeds 0..{args.fidelity_seeds - 1})")
     print("velocity its | position its | real env-steps/s | outcome agreement | mean return jax (gym)")
     for (v, p), prm, (agree, ret, ret_gym) in zip(settings, plist, fid):
         sps, _, _, _ = time_jax(rollout, args.fidelity_pop, prm, args.repeats)
