@@ -84,12 +84,26 @@ def _lane_step(env: Env, skip_done: bool):
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
 
 
+def _step_key(k_step: jax.Array, t, lane) -> jax.Array:
+    """The env key of lane id `lane` at episode time `t`: it depends on nothing else, so compaction and refilling
+    do not change any episode."""
+    return jax.random.fold_in(jax.random.fold_in(k_step, t), lane)
+
+
+def _record(c, running, reward, obs) -> dict:
+    """The episode sums of carry `c` (`ret`, `length`, `lo`, `hi`) after one step, counted where `running`."""
+    seen = running[..., None]
+    return dict(ret=c["ret"] + jnp.where(running, reward, 0.0), length=c["length"] + running.astype(jnp.int32),
+                lo=jnp.where(seen, jnp.minimum(c["lo"], obs), c["lo"]),
+                hi=jnp.where(seen, jnp.maximum(c["hi"], obs), c["hi"]))
+
+
 def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k_step, shaping, stop_at,
                 skip_done: bool):
     """Steps the lanes of carry `c` (arrays `[P, B, ...]`: agent `p`'s layers drive its `B` lanes) until the
     horizon, or until at most `stop_at` lanes are still running."""
     step = _lane_step(env, skip_done)
-    fold = jax.vmap(jax.vmap(jax.random.fold_in, in_axes=(None, 0)), in_axes=(None, 0))
+    step_key = jax.vmap(jax.vmap(_step_key, in_axes=(None, None, 0)), in_axes=(None, None, 0))
     lanes = c["done"].size
     grid = c["done"].shape
     flat = lambda tree: jax.tree.map(lambda x: x.reshape(lanes, *x.shape[len(grid):]), tree)  # noqa: E731
@@ -100,14 +114,12 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
 
     def body(c):
         action = apply(spec, layers, c["obs"])
-        # A lane's env key depends only on (time, lane id), so compaction does not change any episode.
-        keys = fold(jax.random.fold_in(k_step, c["t"]), c["lane"])
+        keys = step_key(k_step, c["t"], c["lane"])
         out = step(*flat((keys, c["state"], action, c["obs"], c["done"])), env_params)
         obs, state, reward, terminated, truncated = unflat(out)
         if shaping is not None:
             reward = shaping(c["obs"], action, reward, obs)
         alive = ~c["done"]
-        seen = alive[..., None]
         return dict(
             c,
             t=c["t"] + 1,
@@ -115,10 +127,7 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
             obs=obs,
             state=state,
             done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
-            ret=c["ret"] + jnp.where(alive, reward, 0.0),
-            length=c["length"] + alive.astype(jnp.int32),
-            lo=jnp.where(seen, jnp.minimum(c["lo"], obs), c["lo"]),
-            hi=jnp.where(seen, jnp.maximum(c["hi"], obs), c["hi"]),
+            **_record(c, alive, reward, obs),
         )
 
     return jax.lax.while_loop(cond, body, c)
@@ -210,20 +219,14 @@ def _run_refilling(keys, genomes, *, env: Env, env_params, spec: PolicySpec, epi
         active = c["item"] < items
         safe = jnp.minimum(c["item"], items - 1)
         action = apply(spec, unflatten(spec, c["genome"]), c["obs"][:, None])[:, 0]
-        key = jax.vmap(lambda k, t, lane: jax.random.fold_in(jax.random.fold_in(k, t), lane))(
-            step_keys[safe], c["t"], lane_ids[safe])
+        key = jax.vmap(_step_key)(step_keys[safe], c["t"], lane_ids[safe])
         obs, state, reward, terminated, truncated = step(key, c["state"], action, c["obs"], ~active, env_params)
         if shaping is not None:
             reward = shaping(c["obs"], action, reward, obs)
-        seen = active[:, None]
-        ret = c["ret"] + jnp.where(active, reward, 0.0)
-        length = c["length"] + active.astype(jnp.int32)
-        lo = jnp.where(seen, jnp.minimum(c["lo"], obs), c["lo"])
-        hi = jnp.where(seen, jnp.maximum(c["hi"], obs), c["hi"])
+        sums = _record(c, active, reward, obs)
         ended = active & (terminated | truncated | (c["t"] + 1 >= horizon))
         slot = jnp.where(ended, c["item"], items)  # lanes still running write out of bounds: dropped
-        results = {k: c["results"][k].at[slot].set(v, mode="drop")
-                   for k, v in dict(ret=ret, length=length, lo=lo, hi=hi).items()}
+        results = {k: c["results"][k].at[slot].set(v, mode="drop") for k, v in sums.items()}
         item = jnp.where(ended, c["next"] + jnp.cumsum(ended) - 1, c["item"])
         fresh = lambda new, old: jnp.where(ended.reshape(-1, *[1] * (old.ndim - 1)), new, old)  # noqa: E731
         obs, state, genome = jax.tree.map(fresh, start(item), (obs, state, c["genome"]))
@@ -232,8 +235,8 @@ def _run_refilling(keys, genomes, *, env: Env, env_params, spec: PolicySpec, epi
             computed=c["computed"] + (jnp.sum(active, dtype=jnp.int32) if skip_done else width),
             item=item, t=jnp.where(ended, 0, c["t"] + 1),
             obs=obs, state=state, genome=genome,
-            ret=jnp.where(ended, 0.0, ret), length=jnp.where(ended, 0, length),
-            lo=fresh(obs, lo), hi=fresh(obs, hi), results=results,
+            ret=jnp.where(ended, 0.0, sums["ret"]), length=jnp.where(ended, 0, sums["length"]),
+            lo=fresh(obs, sums["lo"]), hi=fresh(obs, sums["hi"]), results=results,
         )
 
     item = jnp.arange(width, dtype=jnp.int32)
