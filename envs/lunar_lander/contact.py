@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from envs.lunar_lander import geometry as g
 from envs.lunar_lander.body import Shape, origin
 from envs.lunar_lander.collision import Manifold
+from envs.lunar_lander.stored import store
 
 _R = g.POLYGON_RADIUS
 
@@ -106,8 +107,12 @@ def _apply(vx, vy, w, px, py, rx, ry, shape):
     return vx + shape.inv_mass * px, vy + shape.inv_mass * py, w + shape.inv_i * g.cross(rx, ry, px, py)
 
 
-def solve_velocity(c: Constraint, friction: float, imp, vx, vy, w, shape: Shape):
-    """One velocity iteration of one contact slot: friction per point, then the normal (1-point or block LCP)."""
+def solve_velocity(c: Constraint, friction: float, imp, vx, vy, w, shape: Shape, one):
+    """One velocity iteration of one contact slot: friction per point, then the normal (1-point or block LCP).
+
+    `one` is `stored.runtime_one`: the velocities after each friction impulse and the new normal impulses are
+    stored.
+    """
     n1, n2, t1, t2 = imp
     tx, ty = c.ny, -c.nx
     new_t = []
@@ -116,7 +121,7 @@ def solve_velocity(c: Constraint, friction: float, imp, vx, vy, w, shape: Shape)
         max_f = friction * n
         t_new = jnp.where(tm != 0.0, jnp.clip(t + tm * (-vt), -max_f, max_f), t)
         lam = t_new - t
-        vx, vy, w = _apply(vx, vy, w, lam * tx, lam * ty, rx, ry, shape)
+        vx, vy, w = store(_apply(vx, vy, w, lam * tx, lam * ty, rx, ry, shape), one)
         new_t.append(t_new)
     t1, t2 = new_t
 
@@ -140,8 +145,8 @@ def solve_velocity(c: Constraint, friction: float, imp, vx, vy, w, shape: Shape)
     bx1 = jnp.where(ok1, x1, jnp.where(ok2, y1, jnp.where(ok3 | ok4, 0.0, n1)))
     bx2 = jnp.where(ok1, x2, jnp.where(ok2, 0.0, jnp.where(ok3, z2, jnp.where(ok4, 0.0, n2))))
 
-    new1 = jnp.where(c.block, bx1, jnp.where(c.nm1 != 0.0, single, n1))
-    new2 = jnp.where(c.block, bx2, n2)
+    new1, new2 = store((jnp.where(c.block, bx1, jnp.where(c.nm1 != 0.0, single, n1)), jnp.where(c.block, bx2, n2)),
+                       one)
     d1, d2 = new1 - n1, new2 - n2
     p1x, p1y, p2x, p2y = d1 * c.nx, d1 * c.ny, d2 * c.nx, d2 * c.ny
     vx = vx + shape.inv_mass * (p1x + p2x)

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.lunar_lander import geometry as g
+from envs.lunar_lander.stored import store
 from envs.lunar_lander.body import HULL, LEG
 
 _MA, _IA = HULL.inv_mass, HULL.inv_i
@@ -86,8 +87,11 @@ def warm_start(c: Constraint, impulses, hull_v, leg_v):
     return (vax - _MA * px, vay - _MA * py, wa), (vbx + _MB * px, vby + _MB * py, wb)
 
 
-def solve_velocity(k: int, c: Constraint, impulses, hull_v, leg_v):
-    """One velocity iteration: motor, then the limit+point 3x3 block (or the 2x2 point block if the limit is off)."""
+def solve_velocity(k: int, c: Constraint, impulses, hull_v, leg_v, one):
+    """One velocity iteration: motor, then the limit+point 3x3 block (or the 2x2 point block if the limit is off).
+
+    `one` is `stored.runtime_one`: the angular velocities after the motor and the block's impulse are stored.
+    """
     px, py, lz, motor = impulses
     (vax, vay, wa), (vbx, vby, wb) = hull_v, leg_v
 
@@ -95,7 +99,7 @@ def solve_velocity(k: int, c: Constraint, impulses, hull_v, leg_v):
     motor = jnp.clip(old + (-_MOTOR_MASS * (wb - wa - g.JOINT_MOTOR_SPEED[k])),
                      -g.JOINT_MAX_MOTOR_IMPULSE, g.JOINT_MAX_MOTOR_IMPULSE)
     dm = motor - old
-    wa, wb = wa - _IA * dm, wb + _IB * dm
+    wa, wb = store((wa - _IA * dm, wb + _IB * dm), one)
 
     c1x = ((vbx + (-wb * c.rby)) - vax) - (-wa * c.ray)
     c1y = ((vby + wb * c.rbx) - vay) - wa * c.rax
@@ -125,7 +129,7 @@ def solve_velocity(k: int, c: Constraint, impulses, hull_v, leg_v):
     point_x, point_y = _solve22(c.k11, c.k12, c.k22, -c1x, -c1y)
     active = c.lower | c.upper
     dx, dy = jnp.where(active, lim_x, point_x), jnp.where(active, lim_y, point_y)
-    dz = jnp.where(active, lim_z, 0.0)
+    dx, dy, dz = store((dx, dy, jnp.where(active, lim_z, 0.0)), one)
 
     vax, vay = vax - _MA * dx, vay - _MA * dy
     wa = wa - _IA * (g.cross(c.rax, c.ray, dx, dy) + dz)

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 
 from envs import sparse
-from envs.lunar_lander import contact, geometry as g, joint, toi
+from envs.lunar_lander import contact, geometry as g, joint, stored, toi
 from envs.lunar_lander.body import HULL, LEG, Body, origin, shape_data
 from envs.lunar_lander.collision import EMPTY, Manifold, collide_edge_polygon
 
@@ -158,7 +158,21 @@ def _vel(b: Body):
 def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
           velocity_iterations, position_iterations):
     """b2Island::Solve. `joint_impulses` is a pair of (px, py, lz, motor) tuples; `force` (fx, fy) N and `torque`
-    N m act on the hull. Returns (bodies, contacts, joint_impulses, position_solved)."""
+    N m act on the hull. Returns (bodies, contacts, joint_impulses, position_solved).
+
+    A contact slot without manifold points is inert (zero masses: every impulse it computes is zero), so an agent
+    with no contact point solves its two joints only; batched, the others are solved in buffers of lanes
+    (`envs.sparse.branch`), because most agents are in free flight most of the time.
+    """
+    operands = (bodies, manifolds, contacts, joint_impulses, force, torque, gravity, velocity_iterations,
+                position_iterations)
+    return sparse.branch(jnp.any(contacts.count > 0), lambda ops: _island(*ops, slots=CONTACT_ORDER),
+                         lambda ops: _island(*ops, slots=()), operands, width=0.25)
+
+
+def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
+            velocity_iterations, position_iterations, slots):
+    """`solve` with the contact `slots` given (in island order); slots left out keep their carried impulses."""
     h = g.DT
     hull, leg0, leg1 = bodies
     hull = hull.replace(vx=hull.vx + h * (HULL.inv_mass * force[0]),
@@ -170,8 +184,8 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
     rot = [(jnp.cos(b.a), jnp.sin(b.a)) for b in bodies]
 
     vel = [_vel(b) for b in bodies]
-    cons, imps = [None] * 6, [None] * 6
-    for s in CONTACT_ORDER:
+    cons, imps = {}, {}
+    for s in slots:
         b = s // 2
         c, on1, on2 = contact.prepare(manifolds[s], bodies[b].x, bodies[b].y, *rot[b], SHAPES[b])
         cons[s] = c
@@ -182,23 +196,27 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
         jcons[k], jimps[k] = joint.prepare(k, bodies[0].a, bodies[1 + k].a, jimps[k])
         vel[0], vel[1 + k] = joint.warm_start(jcons[k], jimps[k], vel[0], vel[1 + k])
 
-    def velocity_iteration(_, carry):
-        vel, jimps, imps = (list(x) for x in carry)
-        for k in JOINT_ORDER:
-            jimps[k], vel[0], vel[1 + k] = joint.solve_velocity(k, jcons[k], jimps[k], vel[0], vel[1 + k])
-        for s in CONTACT_ORDER:
-            b = s // 2
-            imps[s], *v = contact.solve_velocity(cons[s], SHAPES[b].friction, imps[s], *vel[b], SHAPES[b])
-            vel[b] = tuple(v)
-        return tuple(vel), tuple(jimps), tuple(imps)
+    one = stored.runtime_one(velocity_iterations)
 
-    vel, jimps, imps = jax.lax.fori_loop(0, velocity_iterations, velocity_iteration,
-                                         (tuple(vel), tuple(jimps), tuple(imps)))
-    # Points the velocity solver skipped keep the impulses carried into this step (Box2D stores only solved ones).
+    def velocity_iteration(_, carry):
+        vel, jimps, imps = list(carry[0]), list(carry[1]), dict(carry[2])
+        for k in JOINT_ORDER:
+            jimps[k], vel[0], vel[1 + k] = joint.solve_velocity(k, jcons[k], jimps[k], vel[0], vel[1 + k], one)
+        for s in slots:
+            b = s // 2
+            imps[s], *v = contact.solve_velocity(cons[s], SHAPES[b].friction, imps[s], *vel[b], SHAPES[b], one)
+            vel[b] = tuple(v)
+        return tuple(vel), tuple(jimps), imps
+
+    vel, jimps, imps = jax.lax.fori_loop(0, velocity_iterations, velocity_iteration, (tuple(vel), tuple(jimps), imps))
+    # Points the velocity solver skipped keep the impulses carried into this step (Box2D stores only solved ones):
+    # the second point of a slot not solved as a block, and (all zero) the points of a slot left out.
+    solved_imps = [imps.get(s, (contacts.n1[s], contacts.n2[s], contacts.t1[s], contacts.t2[s])) for s in range(6)]
+    block = jnp.stack([cons[s].block if s in cons else jnp.bool_(False) for s in range(6)])
     contacts = contacts.replace(
-        n1=jnp.stack([i[0] for i in imps]), t1=jnp.stack([i[2] for i in imps]),
-        n2=jnp.where(jnp.stack([c.block for c in cons]), jnp.stack([i[1] for i in imps]), contacts.n2),
-        t2=jnp.where(jnp.stack([c.block for c in cons]), jnp.stack([i[3] for i in imps]), contacts.t2),
+        n1=jnp.stack([i[0] for i in solved_imps]), t1=jnp.stack([i[2] for i in solved_imps]),
+        n2=jnp.where(block, jnp.stack([i[1] for i in solved_imps]), contacts.n2),
+        t2=jnp.where(block, jnp.stack([i[3] for i in solved_imps]), contacts.t2),
     )
 
     pos, vel = [], list(vel)
@@ -218,7 +236,7 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
         i, _, pos = carry
         pos = list(pos)
         min_sep = jnp.float32(0.0)
-        for s in CONTACT_ORDER:
+        for s in slots:
             b = s // 2
             x, y, a, sep = contact.solve_position(manifolds[s], *pos[b], SHAPES[b])
             pos[b] = (x, y, a)

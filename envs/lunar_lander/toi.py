@@ -17,7 +17,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from envs.lunar_lander import contact, geometry as g
+from envs.lunar_lander import contact, geometry as g, stored
 from envs.lunar_lander.body import Body, Shape, origin
 from envs.lunar_lander.collision import collide_edge_polygon
 
@@ -169,12 +169,13 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
                                        (jnp.int32(0), ~solve, x, y, a))
     cos, sin = jnp.cos(a), jnp.sin(a)
     cons = [contact.prepare(m, x, y, cos, sin, shape)[0] for m in ordered]
+    one = stored.runtime_one(velocity_iterations)
 
     def velocity_iteration(c):
         i, _, v, imp = c
         new_imp = []
         for con, im in zip(cons, imp):
-            im, *v = contact.solve_velocity(con, shape.friction, im, *v, shape)
+            im, *v = contact.solve_velocity(con, shape.friction, im, *v, shape, one)
             new_imp.append(im)
         same = jnp.bool_(True)
         for p, q in zip(jax.tree.leaves(new_imp), jax.tree.leaves(imp)):
