@@ -162,12 +162,13 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
 
     A contact slot without manifold points is inert (zero masses: every impulse it computes is zero), so an agent
     with no contact point solves its two joints only; batched, the others are solved in buffers of lanes
-    (`envs.sparse.branch`), because most agents are in free flight most of the time.
+    (`envs.sparse.branch`), because most agents are in free flight most of the time. Buffers of half the batch:
+    measured on the GA's evaluation of random agents (256 lanes per device), 15% faster than quarters.
     """
     operands = (bodies, manifolds, contacts, joint_impulses, force, torque, gravity, velocity_iterations,
                 position_iterations)
     return sparse.branch(jnp.any(contacts.count > 0), lambda ops: _island(*ops, slots=CONTACT_ORDER),
-                         lambda ops: _island(*ops, slots=()), operands, width=0.25)
+                         lambda ops: _island(*ops, slots=()), operands, width=0.5)
 
 
 def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
