@@ -43,7 +43,7 @@ def make_rollout(steps: int, chunk: int = 0):
     """(keys [pop, 2], params) -> real env steps, as one sharded, compiled program.
 
     `chunk` > 0: each device runs its agents in blocks of `chunk` one after another (`lax.map`), as
-    `evojax_rl.rollout` does; a block's solver state then stays in cache. 0: all of a device's agents at once.
+    `evojax_rl.rollout` does. 0: all of a device's agents at once.
     """
     mesh = Mesh(np.array(jax.devices()), ("pop",))
 

@@ -15,8 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.lunar_lander import geometry as g
-from envs.lunar_lander.stored import store
 from envs.lunar_lander.body import HULL, LEG
+from envs.lunar_lander.stored import store
 
 _MA, _IA = HULL.inv_mass, HULL.inv_i
 _MB, _IB = LEG.inv_mass, LEG.inv_i
