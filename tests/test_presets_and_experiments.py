@@ -34,6 +34,16 @@ def test_paper_preset_is_the_papers_algorithm():
     assert not settings.resolve("CartPole-v1", preset="paper")["frontier.enabled"]
 
 
+@pytest.mark.parametrize("env_id", envs.registered())
+def test_paper_preset_inherits_no_tuned_algorithm_choice(env_id):
+    """The tuned preset is the base layer: a paper run may keep its speed settings (eval.*) and stopping rule
+    (termination.*), but every other setting must be the same on every env (bar MountainCar's frontier)."""
+    algorithm = lambda s: {k: v for k, v in s.items()  # noqa: E731
+                           if not k.startswith(("eval.", "termination.", "frontier."))}
+    assert algorithm(settings.resolve(env_id, preset="paper")) == algorithm(
+        settings.resolve("CartPole-v1", preset="paper"))
+
+
 def test_every_study_resolves_on_its_env():
     for study in STUDIES.values():
         for variant in study.variants.values():
