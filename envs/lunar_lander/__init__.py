@@ -14,8 +14,15 @@ from envs.lunar_lander.env import Params, State, reset, reset_from_draws, step_c
     step_from_draws
 from envs.spaces import Box, Discrete
 
-OBS_LOW = (-1.5, -1.5, -5.0, -5.0, -3.14, -5.0, 0.0, 0.0)
-OBS_HIGH = (1.5, 1.5, 5.0, 5.0, 3.14, 5.0, 1.0, 1.0)
+# Typical range of each observation entry (x, y, vx, vy, angle, angular velocity, legs), from Gymnasium's own
+# episodes: the 1st and 99th percentiles of 30 heuristic-controller episodes are x [-0.46, 0.89], y [-0.2, 1.49],
+# vx [-0.71, 0.69], vy [-1.02, 0.23], angle [-0.38, 0.37], angular velocity [-0.48, 0.44]. The policy divides by
+# these half-widths, so the features that decide a landing (velocities, tilt) reach the network at O(1). With the
+# observation space's wider bounds (+-5 for velocities, +-pi for the angle) they arrived 5-10x smaller than
+# position, and the GA took 100+ generations to scale their weights up (seed 0: population mean -73 at generation
+# 50, against +140 at generation 20 with these ranges).
+OBS_LOW = (-1.0, 0.0, -1.0, -1.0, -0.5, -0.5, 0.0, 0.0)
+OBS_HIGH = (1.0, 1.5, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0)
 
 
 def make_discrete() -> Env:
