@@ -24,6 +24,15 @@ def test_preset_loads_validates_and_runs(env_id, preset):
     assert len(result.history) == 2 and result.env_steps > 0
 
 
+@pytest.mark.parametrize("env_id", envs.registered())
+@pytest.mark.parametrize("preset", sorted(settings.presets()))
+def test_preset_builds_on_every_env(env_id, preset):
+    """Every preset validates on every env, LunarLander's included (running those is `test_lunar_lander_cli`'s:
+    a LunarLander compilation takes minutes)."""
+    config, params, termination = settings.build(settings.resolve(env_id, preset=preset), envs.make(env_id))
+    assert config.pop_size > config.elites and termination.generations == config.generations
+
+
 def test_paper_preset_is_the_papers_algorithm():
     s = settings.resolve("MountainCar-v0", preset="paper")
     assert s["pop"] == 50 and s["elites"] > 0
