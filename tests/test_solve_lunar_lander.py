@@ -1,7 +1,8 @@
 """`evojax-rl run LunarLander-v3` (and the continuous env) with defaults solves it: >= 200 over 100 episodes of
 Gymnasium's own env, the champion trained only in the JAX env.
 
-Slow: each run takes 9-13 minutes on 2 cores (README table), so these run only with `pytest -m slow`.
+Slow: the default (seed 0) runs take 10 and 12.5 minutes on 2 cores (README table), so these run only with
+`pytest -m slow`.
 """
 
 import json
