@@ -176,15 +176,31 @@ def presets() -> dict[str, str]:
 
 
 def load_preset(name: str, env_id: str) -> dict[str, Any]:
-    """A named preset; its `[env."ENV_ID"]` table, if any, overrides its top level for that env."""
+    """A named preset; its `[env."ENV_ID"]` table, if any, overrides its top level for that env.
+
+    An env table may start from another env's table (`inherit = "OTHER_ENV_ID"`, applied first), so envs that
+    share a tuned GA (the two LunarLanders) state it once.
+    """
     path = PRESET_DIR / f"{name}.toml"
     if not path.is_file():
         raise ValueError(f"--preset: unknown preset {name!r}; allowed: {', '.join(presets())}")
     table = tomllib.loads(path.read_text())
     per_env = table.pop("env", {})
     flat = flatten(table)
-    flat.update(flatten(per_env.get(env_id, {})))
+    flat.update(_env_table(per_env, env_id, f"{name}.toml", ()))
     return {key: coerce(key, value) for key, value in flat.items()}
+
+
+def _env_table(per_env: dict, env_id: str, where: str, seen: tuple[str, ...]) -> dict[str, Any]:
+    """`env_id`'s dotted settings in a preset's `env` tables, its `inherit` chain resolved (base first)."""
+    own = flatten(per_env.get(env_id, {}))
+    base = own.pop("inherit", None)
+    if base is None:
+        return own
+    if base not in per_env or base in seen + (env_id,):
+        why = "it inherits itself" if base in seen + (env_id,) else "there is no such env table"
+        raise ValueError(f"{where}: env.{env_id}.inherit = {base!r} is not allowed; {why}")
+    return {**_env_table(per_env, base, where, seen + (env_id,)), **own}
 
 
 def resolve(env_id: str, preset: Optional[str] = None, config_file: Optional[Path] = None,

@@ -33,6 +33,22 @@ def test_preset_builds_on_every_env(env_id, preset):
     assert config.pop_size > config.elites and termination.generations == config.generations
 
 
+def test_env_table_inherits_another_envs_table():
+    assert settings.resolve("LunarLanderContinuous-v3") == settings.resolve("LunarLander-v3")
+    assert settings.resolve("LunarLanderContinuous-v3")["pop"] != settings.defaults()["pop"]
+
+
+@pytest.mark.parametrize("tables, error", [
+    ('[env.A]\ninherit = "B"\n', "env.A.inherit = 'B' is not allowed; there is no such env table"),
+    ('[env.A]\ninherit = "B"\n[env.B]\ninherit = "A"\n', "env.B.inherit = 'A' is not allowed; it inherits itself"),
+])
+def test_bad_inherit_is_one_clear_error(tmp_path, monkeypatch, tables, error):
+    (tmp_path / "p.toml").write_text("pop = 64\n" + tables)
+    monkeypatch.setattr(settings, "PRESET_DIR", tmp_path)
+    with pytest.raises(ValueError, match=f"p.toml: {error}"):
+        settings.load_preset("p", "A")
+
+
 def test_paper_preset_is_the_papers_algorithm():
     s = settings.resolve("MountainCar-v0", preset="paper")
     assert s["pop"] == 50 and s["elites"] > 0
