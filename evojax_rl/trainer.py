@@ -156,15 +156,19 @@ def _compile_concurrently(*lowered):
 
 
 def _best_candidate(evaluator, key, evaluated: jax.Array, state: GAState) -> tuple[np.ndarray, float, float]:
-    """Re-evaluates the last generation's fittest agents and the best genome so far on fresh episodes.
+    """Re-evaluates the last generation's fittest agents and the best genome so far on fresh episodes, and scores
+    the winner on a second set of fresh episodes.
 
     Training fitness comes from few episodes and is noisy; picking the champion on `eval_episodes` fresh ones
-    keeps a lucky agent from winning. Returns (genome, mean return, std of returns) of the best candidate.
+    keeps a lucky agent from winning. The winner's mean on the episodes that picked it is the largest of
+    `TARGET_CANDIDATES + 1` noisy means, so it overstates the champion (in the 2026-12-14 LunarLander runs it
+    read 4-22 points above Gymnasium's 100-episode score); its own fresh episodes do not. Returns (genome,
+    mean return, std of returns) of the winner on those.
     """
     top = evaluated[elites(state.fitness, TARGET_CANDIDATES)]
     # On the host: the compiled evaluator takes them wherever it was compiled for, whatever the state's sharding.
     candidates = np.asarray(jnp.concatenate([top, state.best_genome[None]]))
-    returns = np.asarray(evaluator(key, candidates))
-    means = returns.mean(axis=1)
-    best = int(np.argmax(means))
-    return np.asarray(candidates[best]), float(means[best]), float(returns[best].std())
+    key_pick, key_score = jax.random.split(key)
+    best = int(np.argmax(np.asarray(evaluator(key_pick, candidates)).mean(axis=1)))
+    returns = np.asarray(evaluator(key_score, candidates))[best]
+    return np.asarray(candidates[best]), float(returns.mean()), float(returns.std())

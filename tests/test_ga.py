@@ -62,3 +62,23 @@ def test_env_step_counter_counts_real_steps(key):
     assert int(metrics["real_steps"]) < int(metrics["computed_steps"])
     counter = ga.add_steps(jnp.array([0, 2**30 - 5], jnp.int32), jnp.int32(10))
     assert ga.total_steps(counter) == 2**30 + 5
+
+
+def test_champion_is_scored_on_episodes_that_did_not_pick_it(key):
+    """The winner of the champion check is scored on a second set of fresh episodes, not on the ones where it
+    had the best mean (that mean is biased upward by the pick)."""
+    from evojax_rl import trainer
+
+    state = ga.init(key, CONFIG, PARAMS).replace(fitness=jnp.arange(CONFIG.pop_size, dtype=jnp.float32))
+    calls = []
+
+    def evaluator(k, candidates):  # row i: episode returns i on the first call, 100 - i on the second
+        calls.append(k)
+        rows = np.arange(len(candidates), dtype=np.float32)[:, None]
+        return np.broadcast_to(rows if len(calls) == 1 else 100.0 - rows, (len(candidates), 5))
+
+    genome, score, std = trainer._best_candidate(evaluator, jax.random.key(3), state.population, state)
+    assert len(calls) == 2 and not np.array_equal(jax.random.key_data(calls[0]), jax.random.key_data(calls[1]))
+    # candidates: the 8 fittest (fitness order) then best_genome; the first call picks the last row
+    np.testing.assert_array_equal(genome, np.asarray(state.best_genome))
+    assert (score, std) == (100.0 - trainer.TARGET_CANDIDATES, 0.0)
