@@ -2,6 +2,9 @@
 
 import csv
 
+import jax
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import envs
@@ -33,9 +36,18 @@ def test_preset_builds_on_every_env(env_id, preset):
     assert config.pop_size > config.elites and termination.generations == config.generations
 
 
-def test_env_table_inherits_another_envs_table():
-    assert settings.resolve("LunarLanderContinuous-v3") == settings.resolve("LunarLander-v3")
-    assert settings.resolve("LunarLanderContinuous-v3")["pop"] != settings.defaults()["pop"]
+def test_env_table_inherits_another_envs_table(tmp_path, monkeypatch):
+    (tmp_path / "p.toml").write_text('pop = 64\n[env.A]\nelites = 3\nepisodes = 2\n'
+                                     '[env.B]\ninherit = "A"\nepisodes = 5\n[env.C]\ninherit = "B"\n')
+    monkeypatch.setattr(settings, "PRESET_DIR", tmp_path)
+    assert settings.load_preset("p", "B") == {"pop": 64, "elites": 3, "episodes": 5}
+    assert settings.load_preset("p", "C") == settings.load_preset("p", "B")
+
+
+def test_continuous_lunar_lander_inherits_the_discrete_ones_ga():
+    continuous, discrete = settings.resolve("LunarLanderContinuous-v3"), settings.resolve("LunarLander-v3")
+    for key in ("mutation.rate", "mutation.decay", "policy.hidden", "horizon.start", "eval.refill"):
+        assert continuous[key] == discrete[key] != settings.defaults()[key]
 
 
 @pytest.mark.parametrize("tables, error", [
@@ -92,3 +104,21 @@ def test_experiment_command_writes_csv_png_and_summary(tmp_path, capsys):
 def test_experiment_bad_name_is_one_line(capsys):
     assert main(["experiment", "nope"]) == 2
     assert "NAME" in capsys.readouterr().err
+
+
+def test_study_runs_split_over_devices_match_one_vmapped_batch():
+    """Three runs (padded to four) on the suite's two devices give the series of one plain vmapped batch."""
+    from evojax_rl.experiments import runner
+    from evojax_rl.ga import GAConfig, GAParams, Task
+    from evojax_rl.policy import PolicySpec
+
+    config = GAConfig(policy=PolicySpec(4, (4,), 2, True), pop_size=8, generations=3, elites=2)
+    run = runner._whole_run(config, Task(envs.make("CartPole-v1")), config.generations)
+    keys = jax.random.split(jax.random.key(0), 3)
+    params = jax.tree.map(lambda x: jnp.full((3,), x, jnp.float32), GAParams())
+    params = params.replace(mutation_rate=jnp.array([0.05, 0.1, 0.4]))
+    sharded = runner._run_batch(run, keys, params)
+    plain = jax.device_get(jax.jit(jax.vmap(run))(keys, params))
+    assert jax.device_count() == 2 and sharded["mean"].shape == (3, 3)
+    for name in ("best", "mean", "variance"):
+        np.testing.assert_allclose(sharded[name], plain[name], rtol=1e-6)

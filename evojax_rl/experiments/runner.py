@@ -1,7 +1,8 @@
 """Runs a study: every variant x seed, whole runs compiled as `jax.lax.scan` over generations.
 
 Variants whose static `GAConfig` is equal differ only in `GAParams`; they and all seeds run as one `jax.vmap`
-batch (many GA runs in one program). Returns per-generation series `[variants, seeds, generations]`.
+batch (many GA runs in one program), its runs split over the local devices (one per core on a CPU, as the CLI
+sets up). Returns per-generation series `[variants, seeds, generations]`.
 """
 
 from __future__ import annotations
@@ -12,10 +13,13 @@ from typing import Optional
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import PartitionSpec
 
 import envs
 from evojax_rl import ga, settings
 from evojax_rl.experiments.studies import Study
+from evojax_rl.rollout import POP_AXIS
+from evojax_rl.sharding import default_mesh
 
 
 def _whole_run(config: ga.GAConfig, task: ga.Task, generations: int):
@@ -32,6 +36,24 @@ def _whole_run(config: ga.GAConfig, task: ga.Task, generations: int):
         return jax.lax.scan(body, state, None, length=generations)[1]
 
     return run
+
+
+def _run_batch(run, keys: jax.Array, params: ga.GAParams) -> dict:
+    """`jax.vmap(run)` over the batch of runs (`keys [n]`, `params` leaves `[n]`), the runs split over the local
+    devices: each device runs its share as its own vmapped program (`jax.shard_map`), so a study on a 2-core CPU
+    uses both cores. The batch is padded to a multiple of the device count by repeating its last run."""
+    n = keys.shape[0]
+    devices = jax.device_count()
+    pad = -n % devices if devices > 1 else 0
+    keys, params = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), (keys, params))
+    batched = jax.vmap(run)
+    mesh = default_mesh(n + pad)
+    if mesh is not None:
+        runs = PartitionSpec(POP_AXIS)
+        # check_vma=False: the rollout's loops start from carries built of constants (replicated) that the loop
+        # makes per-device; the runs are independent and no collective is used, so there is nothing to check.
+        batched = jax.shard_map(batched, mesh=mesh, in_specs=(runs, runs), out_specs=runs, check_vma=False)
+    return jax.tree.map(lambda x: x[:n], jax.device_get(jax.jit(batched)(keys, params)))
 
 
 def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides: Optional[dict] = None) -> dict:
@@ -57,8 +79,7 @@ def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides:
         params = jax.tree.map(lambda *xs: jnp.repeat(jnp.asarray(xs, jnp.float32), seeds),
                               *[built[i][2] for i in members])
         keys = jnp.tile(jax.random.split(jax.random.key(built[members[0]][3]), seeds), (len(members),))
-        run = jax.jit(jax.vmap(_whole_run(config, task, config.generations)))
-        out = jax.device_get(run(keys, params))
+        out = _run_batch(_whole_run(config, task, config.generations), keys, params)
         for j, i in enumerate(members):
             results[i] = {k: np.asarray(v[j * seeds:(j + 1) * seeds]) for k, v in out.items()}
     series = {k: np.stack([r[k] for r in results]) for k in results[0]}
