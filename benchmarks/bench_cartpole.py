@@ -3,9 +3,10 @@
 Both run the same policies (MLP 4-16-2), measured in the same run on the same machine, so the ratio is meaningful
 even on a noisy shared machine. Two populations: `random`, the paper's random agents drawn from U(-1, 1) (a first
 generation: most episodes end within ~20 steps, so most computed steps are masked), and `evolved`, a population late
-in a run (a champion evolved by `evojax_rl.evolve` and its gaussian mutants, p_m 0.1, sigma 0.1: long episodes). The JAX side exposes one XLA CPU
-device per core and shards the population over them, as the CLI does. Real steps are steps of agents whose
-episode was still running (what Gymnasium would have computed); computed steps include the masked ones.
+in a run (a champion evolved by `evojax_rl.evolve` and its gaussian mutants, p_m 0.1, sigma 0.1: long episodes).
+The JAX side exposes one XLA CPU device per core and shards the population over them, as the CLI does. Real steps
+are steps of agents whose episode was still running (what Gymnasium would have computed); computed steps include
+the masked ones.
 
     python benchmarks/bench_cartpole.py [--pops 256 4096 65536] [--repeats 5] [--gym-episodes 100]
 """

@@ -27,7 +27,10 @@ def _same(a, b):
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0"])
 def test_compaction_chunks_and_sharding_change_no_result(env_id):
     env, spec, genomes = _population(env_id, 256)
-    run = lambda **kw: jax.jit(lambda k, g: evaluate(k, g, env, spec, episodes=3, **kw))(jax.random.key(1), genomes)
+
+    def run(**kw):
+        return jax.jit(lambda k, g: evaluate(k, g, env, spec, episodes=3, **kw))(jax.random.key(1), genomes)
+
     plain = run(compaction=())
     _same(plain, run())
     _same(plain, run(chunk=64, compaction=(4, 4)))
@@ -44,8 +47,11 @@ def test_compaction_chunks_and_sharding_change_no_result(env_id):
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0"])
 def test_refilling_lanes_changes_no_result(env_id):
     env, spec, genomes = _population(env_id, 200)  # not a multiple of the chunk: the queue ends mid-chunk
-    run = lambda **kw: jax.jit(lambda k, g: evaluate(k, g, env, spec, episodes=3, horizon=150, **kw))(
-        jax.random.key(2), genomes)
+
+    def run(**kw):
+        evaluated = jax.jit(lambda k, g: evaluate(k, g, env, spec, episodes=3, horizon=150, **kw))
+        return evaluated(jax.random.key(2), genomes)
+
     for common in (True, False):
         masked = run(chunk=64, compaction=(), common=common)
         refilled = run(chunk=64, refill=True, common=common)
