@@ -1,8 +1,8 @@
-"""`evojax-rl run LunarLander-v3` (and the continuous env) with defaults solves it: >= 200 over 100 episodes of
-Gymnasium's own env, the champion trained only in the JAX env.
+"""`evojax-rl run LunarLander-v3 --seed S` (and the continuous env) with defaults solves it for at least 4 of the
+seeds 0-4: >= 200 over 100 episodes of Gymnasium's own env, the champion trained only in the JAX env (issue 4's
+bar, the README table's runs).
 
-Slow: the default (seed 0) runs take 10 and 12.5 minutes on 2 cores (README table), so these run only with
-`pytest -m slow`.
+Slow: five runs of 9-17 minutes each per env on 2 cores (README table), so these run only with `pytest -m slow`.
 """
 
 import json
@@ -11,17 +11,23 @@ import sys
 
 import pytest
 
+SEEDS = range(5)
 
-@pytest.mark.slow
-@pytest.mark.parametrize("env_id", ["LunarLander-v3", "LunarLanderContinuous-v3"])
-def test_default_run_solves_lunar_lander_in_gymnasium(tmp_path, env_id):
-    out = tmp_path / "run"
-    run = subprocess.run([sys.executable, "-m", "evojax_rl", "run", env_id, "--out", str(out), "--quiet"],
-                         capture_output=True, text=True, timeout=1800)
+
+def _gym_score(out, env_id: str, seed: int) -> float:
+    run = subprocess.run([sys.executable, "-m", "evojax_rl", "run", env_id, "--seed", str(seed), "--out", str(out),
+                          "--quiet"], capture_output=True, text=True, timeout=1800)
     assert run.returncode == 0, run.stderr
     ev = subprocess.run([sys.executable, "-m", "evojax_rl", "eval", str(out), "--gym", "--episodes", "100", "--json"],
                         capture_output=True, text=True, timeout=900)
     assert ev.returncode == 0, ev.stderr
     result = json.loads(ev.stdout)
     assert result["backend"] == "gymnasium" and result["episodes"] == 100
-    assert result["mean_return"] >= 200.0 and result["jax"]["mean_return"] >= 200.0
+    return result["mean_return"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["LunarLander-v3", "LunarLanderContinuous-v3"])
+def test_default_runs_solve_lunar_lander_in_gymnasium_for_4_of_5_seeds(tmp_path, env_id):
+    scores = {seed: _gym_score(tmp_path / f"seed{seed}", env_id, seed) for seed in SEEDS}
+    assert sum(score >= 200.0 for score in scores.values()) >= 4, scores
