@@ -197,10 +197,11 @@ def _env_table(per_env: dict, env_id: str, where: str, seen: tuple[str, ...]) ->
     base = own.pop("inherit", None)
     if base is None:
         return own
-    if base not in per_env or base in seen + (env_id,):
-        why = "it inherits itself" if base in seen + (env_id,) else "there is no such env table"
+    chain = seen + (env_id,)
+    if base not in per_env or base in chain:
+        why = "it inherits itself" if base in chain else "there is no such env table"
         raise ValueError(f"{where}: env.{env_id}.inherit = {base!r} is not allowed; {why}")
-    return {**_env_table(per_env, base, where, seen + (env_id,)), **own}
+    return {**_env_table(per_env, base, where, chain), **own}
 
 
 def resolve(env_id: str, preset: Optional[str] = None, config_file: Optional[Path] = None,

@@ -43,8 +43,7 @@ def _run_batch(run, keys: jax.Array, params: ga.GAParams) -> dict:
     devices: each device runs its share as its own vmapped program (`jax.shard_map`), so a study on a 2-core CPU
     uses both cores. The batch is padded to a multiple of the device count by repeating its last run."""
     n = keys.shape[0]
-    devices = jax.device_count()
-    pad = -n % devices if devices > 1 else 0
+    pad = -n % jax.device_count()
     keys, params = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), (keys, params))
     batched = jax.vmap(run)
     mesh = default_mesh(n + pad)
