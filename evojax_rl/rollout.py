@@ -340,11 +340,19 @@ def evaluate(
 
 
 def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySpec, episodes: int, *, env_params=None,
-                    chunk: int = 4096, skip_done: bool = False, refill: bool = False) -> jax.Array:
+                    chunk: int = 4096, skip_done: bool = False, refill: bool = False,
+                    mesh: Optional[Mesh] = None) -> jax.Array:
     """`[n, episodes]` returns of `genomes [n, D]` on the same `episodes` random episodes for every genome (so
     candidates are compared on equal terms), all in one lockstep rollout of about `chunk` lanes at a time
-    (for champion checks and `evojax-rl eval`). No lane compaction: it would compile the env again."""
-    stats = evaluate(key, genomes, env, spec, env_params=env_params, episodes=episodes,
+    (for champion checks and `evojax-rl eval`). No lane compaction: it would compile the env again.
+
+    With `mesh`, the genomes are split over its devices, padded to a multiple of its size by repeating the last
+    one. Every genome still plays the same episodes, so the returns are those of one device.
+    """
+    n = genomes.shape[0]
+    pad = -n % mesh.size if mesh is not None else 0
+    padded = jnp.concatenate([genomes, jnp.repeat(genomes[-1:], pad, axis=0)]) if pad else genomes
+    stats = evaluate(key, padded, env, spec, env_params=env_params, episodes=episodes,
                      chunk=max(1, chunk // episodes), common=True, compaction=(), skip_done=skip_done,
-                     refill=refill)
-    return stats.episode_returns
+                     refill=refill, mesh=mesh)
+    return stats.episode_returns[:n]

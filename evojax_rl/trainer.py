@@ -58,11 +58,11 @@ class Result:
 
 def make_evaluator(task: Task, config: GAConfig, episodes: int):
     """A jitted `(key, genomes [n, D]) -> [n, episodes] returns`, every genome on the same fresh episodes
-    (`rollout.episode_returns`)."""
+    (`rollout.episode_returns`), split over the run's devices (`task.mesh`)."""
 
     def run(key, genomes):
         return episode_returns(key, genomes, task.env, config.policy, episodes, env_params=task.env_params,
-                               chunk=config.chunk, skip_done=config.skip_done, refill=config.refill)
+                               chunk=config.chunk, skip_done=config.skip_done, refill=config.refill, mesh=task.mesh)
 
     return jax.jit(run)
 

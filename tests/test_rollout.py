@@ -7,7 +7,7 @@ import pytest
 
 import envs
 from evojax_rl.policy import PolicySpec, random_genomes
-from evojax_rl.rollout import evaluate
+from evojax_rl.rollout import episode_returns, evaluate
 from evojax_rl.sharding import default_mesh
 
 FIELDS = ("returns", "lengths", "obs_min", "obs_max", "real_steps")
@@ -42,6 +42,21 @@ def test_compaction_chunks_and_sharding_change_no_result(env_id):
     assert compacted < masked if env_id == "CartPole-v1" else compacted <= masked  # random cars all time out
     skipped = run(compaction=(), skip_done=True)
     assert int(skipped.computed_steps.sum()) == int(skipped.real_steps.sum())
+
+
+def test_episode_returns_split_over_devices_are_those_of_one_device():
+    env, spec, genomes = _population("CartPole-v1", 9)  # odd: the second device gets a padding genome
+    mesh = default_mesh(10)
+    assert mesh is not None and mesh.size == 2
+
+    def run(mesh):
+        returns = jax.jit(lambda k, g: episode_returns(k, g, env, spec, 5, chunk=10, skip_done=True, refill=True,
+                                                       mesh=mesh))
+        return np.asarray(returns(jax.random.key(4), genomes))
+
+    one_device = run(None)
+    assert one_device.shape == (9, 5) and len(np.unique(one_device)) > 1
+    np.testing.assert_array_equal(run(mesh), one_device)
 
 
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0"])
