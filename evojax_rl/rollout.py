@@ -347,7 +347,9 @@ def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySp
     (for champion checks and `evojax-rl eval`). No lane compaction: it would compile the env again.
 
     With `mesh`, the genomes are split over its devices, padded to a multiple of its size by repeating the last
-    one. Every genome still plays the same episodes, so the returns are those of one device.
+    one. Every genome still plays the same episodes: the returns equal one device's for CartPole (tested); for
+    LunarLander they differ in the last bits (XLA rounds the env's gathered buffers differently; the 9 champion
+    candidates' 100-episode means agreed to 2 decimals, ad hoc).
     """
     n = genomes.shape[0]
     pad = -n % mesh.size if mesh is not None else 0
