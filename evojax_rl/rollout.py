@@ -21,12 +21,11 @@ from jax.sharding import Mesh, PartitionSpec
 from envs import sparse
 from envs.core import Env
 from evojax_rl.policy import PolicySpec, apply, unflatten
+from evojax_rl.sharding import POP_AXIS, pad_rows
 
 # shaping(obs [..., O], action, reward [...], next_obs [..., O]) -> reward [...]: a reward-shaping hook applied
 # to every step inside the rollout (fitness sees the shaped reward).
 Shaping = Callable[[jax.Array, jax.Array, jax.Array, jax.Array], jax.Array]
-
-POP_AXIS = "pop"
 
 
 @chex.dataclass(frozen=True)
@@ -351,10 +350,8 @@ def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySp
     LunarLander they differ in the last bits (XLA rounds the env's gathered buffers differently; the 9 champion
     candidates' 100-episode means agreed to 2 decimals, ad hoc).
     """
-    n = genomes.shape[0]
-    pad = -n % mesh.size if mesh is not None else 0
-    padded = jnp.concatenate([genomes, jnp.repeat(genomes[-1:], pad, axis=0)]) if pad else genomes
+    padded, _ = pad_rows(genomes, mesh.size if mesh is not None else 1)
     stats = evaluate(key, padded, env, spec, env_params=env_params, episodes=episodes,
                      chunk=max(1, chunk // episodes), common=True, compaction=(), skip_done=skip_done,
                      refill=refill, mesh=mesh)
-    return stats.episode_returns[:n]
+    return stats.episode_returns[:genomes.shape[0]]

@@ -11,10 +11,11 @@ from __future__ import annotations
 from typing import Optional
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from evojax_rl.rollout import POP_AXIS
+POP_AXIS = "pop"  # the mesh axis the population (or a batch of runs) is split over
 
 
 def default_mesh(pop_size: int) -> Optional[Mesh]:
@@ -23,6 +24,16 @@ def default_mesh(pop_size: int) -> Optional[Mesh]:
     if len(devices) < 2 or pop_size % len(devices):
         return None
     return Mesh(np.array(devices), (POP_AXIS,))
+
+
+def pad_rows(tree, multiple: int):
+    """Pads every leaf of `tree` (all `[n, ...]`) to a multiple of `multiple` rows by repeating its last row, so
+    the rows split evenly over that many devices. Returns (padded tree, rows added)."""
+    n = jax.tree.leaves(tree)[0].shape[0]
+    pad = -n % multiple
+    if not pad:
+        return tree, 0
+    return jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), tree), pad
 
 
 def state_shardings(state, pop_size: int, mesh: Mesh):

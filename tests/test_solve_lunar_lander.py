@@ -2,7 +2,7 @@
 seeds 0-4: >= 200 over 100 episodes of Gymnasium's own env (issue 4's bar, the README table's runs) and of the JAX
 env it was trained in only.
 
-Slow: five runs of 9-17 minutes each per env on 2 cores (README table), so these run only with `pytest -m slow`.
+Slow: five runs of 9-22 minutes each per env on 2 cores (README table), so these run only with `pytest -m slow`.
 """
 
 import json

@@ -18,8 +18,7 @@ from jax.sharding import PartitionSpec
 import envs
 from evojax_rl import ga, settings
 from evojax_rl.experiments.studies import Study
-from evojax_rl.rollout import POP_AXIS
-from evojax_rl.sharding import default_mesh
+from evojax_rl.sharding import POP_AXIS, default_mesh, pad_rows
 
 
 def _whole_run(config: ga.GAConfig, task: ga.Task, generations: int):
@@ -43,8 +42,7 @@ def _run_batch(run, keys: jax.Array, params: ga.GAParams) -> dict:
     devices: each device runs its share as its own vmapped program (`jax.shard_map`), so a study on a 2-core CPU
     uses both cores. The batch is padded to a multiple of the device count by repeating its last run."""
     n = keys.shape[0]
-    pad = -n % jax.device_count()
-    keys, params = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), (keys, params))
+    (keys, params), pad = pad_rows((keys, params), jax.device_count())
     batched = jax.vmap(run)
     mesh = default_mesh(n + pad)
     if mesh is not None:
