@@ -148,6 +148,7 @@ def cmd_run(args) -> int:
         "champion_mean_return": result.champion_score,
         "champion_std_return": result.champion_std,
         "eval_episodes": termination.eval_episodes,
+        "eval_candidates": termination.candidates,
         "env_steps": result.env_steps,
         "computed_steps": int(sum(m["computed_steps"] for m in result.history)),
         "compile_s": round(result.compile_s, 3),

@@ -36,6 +36,8 @@ class Termination:
         evaluation episodes (None: no target).
       stagnation: stop after this many generations without a new best fitness (0: never).
       eval_episodes: episodes of the target check and of the final champion evaluation.
+      candidates: how many of the generation's fittest agents (by training fitness) are re-evaluated on
+        `eval_episodes` fresh episodes for those checks, beside the best genome so far.
     """
 
     generations: int
@@ -43,6 +45,7 @@ class Termination:
     target: Optional[float] = None
     stagnation: int = 0
     eval_episodes: int = 100
+    candidates: int = 8
 
 
 # key: (default, type, help). The GA's own checks (GAConfig / check_params) validate ranges.
@@ -86,6 +89,7 @@ FIELDS: dict[str, tuple[Any, type, str]] = {
     "eval.skip_done": (False, bool, "step only running lanes (one compilation; for expensive env steps)"),
     "eval.refill": (False, bool, "a lane whose episode ends starts the next queued one (no idle lanes)"),
     "eval.episodes": (100, int, "episodes of the target check and the final evaluation"),
+    "eval.candidates": (8, int, "fittest agents re-evaluated for those (with the best genome so far)"),
     "termination.time_budget": (0.0, float, "wall-clock seconds (0: none)"),
     "termination.target": (None, float, "stop at this evaluated mean return"),
     "termination.stagnation": (0, int, "stop after this many generations without improvement (0: never)"),
@@ -282,10 +286,14 @@ def build(settings: dict[str, Any], env: Env) -> tuple[GAConfig, GAParams, Termi
         target=s["termination.target"],
         stagnation=s["termination.stagnation"],
         eval_episodes=s["eval.episodes"],
+        candidates=s["eval.candidates"],
     )
     for key in ("termination.time_budget", "termination.stagnation"):
         if s[key] < 0:
             raise ValueError(f"{key}: {s[key]!r} is out of range; allowed: >= 0")
     if s["eval.episodes"] < 1:
         raise ValueError(f"eval.episodes: {s['eval.episodes']!r} is out of range; allowed: >= 1")
+    if not 1 <= s["eval.candidates"] <= s["pop"]:
+        raise ValueError(f"eval.candidates: {s['eval.candidates']!r} is out of range; allowed: 1 to pop "
+                         f"({s['pop']})")
     return config, params, termination

@@ -27,8 +27,6 @@ from evojax_rl.sharding import default_mesh, replicated, state_shardings
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
 
-TARGET_CANDIDATES = 8  # fittest agents of a generation re-evaluated when checking the target
-
 
 @dataclasses.dataclass
 class Result:
@@ -105,7 +103,7 @@ def evolve(
         step = jax.jit(run_step, in_shardings=(shardings, replicated(params, mesh)),
                        out_shardings=(shardings, replicated(jax.eval_shape(run_step, state, params)[1], mesh)))
     evaluator = make_evaluator(task, config, termination.eval_episodes)
-    candidates_shape = jax.ShapeDtypeStruct((TARGET_CANDIDATES + 1, config.num_params), jnp.float32)
+    candidates_shape = jax.ShapeDtypeStruct((termination.candidates + 1, config.num_params), jnp.float32)
     step, evaluator = _compile_concurrently(step.lower(state, params), evaluator.lower(key_eval, candidates_shape))
     compile_s = time.perf_counter() - t0
 
@@ -125,7 +123,8 @@ def evolve(
         else:
             since_best += 1
         if termination.target is not None and metrics["best"] >= termination.target:
-            score = _best_candidate(evaluator, jax.random.fold_in(key_eval, generation), evaluated, state)[1]
+            score = _best_candidate(evaluator, jax.random.fold_in(key_eval, generation), evaluated, state,
+                                    termination.candidates)[1]
             if score >= termination.target:
                 stop_reason = "target"
                 break
@@ -138,7 +137,7 @@ def evolve(
     run_s = time.perf_counter() - start
 
     final_key = jax.random.fold_in(key_eval, termination.generations)
-    champion, score, std = _best_candidate(evaluator, final_key, evaluated, state)
+    champion, score, std = _best_candidate(evaluator, final_key, evaluated, state, termination.candidates)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s, env_steps=ga.total_steps(state.env_steps))
 
@@ -155,20 +154,21 @@ def _compile_concurrently(*lowered):
         return list(pool.map(lambda program: program.compile(), lowered))
 
 
-def _best_candidate(evaluator, key, evaluated: jax.Array, state: GAState) -> tuple[np.ndarray, float, float]:
-    """Re-evaluates the last generation's fittest agents and the best genome so far on fresh episodes, and scores
-    the winner on a second set of fresh episodes.
+def _best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
+                    candidates: int) -> tuple[np.ndarray, float, float]:
+    """Re-evaluates the last generation's `candidates` fittest agents and the best genome so far on fresh episodes,
+    and scores the winner on a second set of fresh episodes.
 
     Training fitness comes from few episodes and is noisy; picking the champion on `eval_episodes` fresh ones
     keeps a lucky agent from winning. The winner's mean on the episodes that picked it is the largest of
-    `TARGET_CANDIDATES + 1` noisy means, so it overstates the champion (in the 2026-12-14 LunarLander runs it
+    `candidates + 1` noisy means, so it overstates the champion (in the 2026-12-14 LunarLander runs it
     read 4-22 points above Gymnasium's 100-episode score); its own fresh episodes do not. Returns (genome,
     mean return, std of returns) of the winner on those.
     """
-    top = evaluated[elites(state.fitness, TARGET_CANDIDATES)]
+    top = evaluated[elites(state.fitness, candidates)]
     # On the host: the compiled evaluator takes them wherever it was compiled for, whatever the state's sharding.
-    candidates = np.asarray(jnp.concatenate([top, state.best_genome[None]]))
+    genomes = np.asarray(jnp.concatenate([top, state.best_genome[None]]))
     key_pick, key_score = jax.random.split(key)
-    best = int(np.argmax(np.asarray(evaluator(key_pick, candidates)).mean(axis=1)))
-    returns = np.asarray(evaluator(key_score, candidates))[best]
-    return np.asarray(candidates[best]), float(returns.mean()), float(returns.std())
+    best = int(np.argmax(np.asarray(evaluator(key_pick, genomes)).mean(axis=1)))
+    returns = np.asarray(evaluator(key_score, genomes))[best]
+    return np.asarray(genomes[best]), float(returns.mean()), float(returns.std())

@@ -59,6 +59,8 @@ BAD = [
     (["run", "CartPole-v1", "--set", "immigrants.p_init=2"], "immigrants.p_init"),
     (["run", "CartPole-v1", "--set", "mutation.sigma=-1"], "mutation.sigma"),
     (["run", "CartPole-v1", "--set", "sharing.radius=-1"], "sharing.radius"),
+    (["run", "CartPole-v1", "--pop", "32", "--set", "eval.candidates=33"], "eval.candidates"),
+    (["run", "CartPole-v1", "--set", "eval.candidates=0"], "eval.candidates"),
     (["run", "CartPole-v1", "--pop", "8", "--set", "elites=2", "--set", "selection.tournament_size=9"],
      "selection.tournament_size"),
     (["run", "CartPole-v1", "--set", "selection.kind=lottery"], "selection.kind"),

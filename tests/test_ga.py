@@ -74,11 +74,12 @@ def test_champion_is_scored_on_episodes_that_did_not_pick_it(key):
 
     def evaluator(k, candidates):  # row i: episode returns i on the first call, 100 - i on the second
         calls.append(k)
+        assert candidates.shape == (6, CONFIG.num_params)
         rows = np.arange(len(candidates), dtype=np.float32)[:, None]
         return np.broadcast_to(rows if len(calls) == 1 else 100.0 - rows, (len(candidates), 5))
 
-    genome, score, std = trainer._best_candidate(evaluator, jax.random.key(3), state.population, state)
+    genome, score, std = trainer._best_candidate(evaluator, jax.random.key(3), state.population, state, 5)
     assert len(calls) == 2 and not np.array_equal(jax.random.key_data(calls[0]), jax.random.key_data(calls[1]))
-    # candidates: the 8 fittest (fitness order) then best_genome; the first call picks the last row
+    # candidates: the 5 fittest (fitness order) then best_genome; the first call picks the last row
     np.testing.assert_array_equal(genome, np.asarray(state.best_genome))
-    assert (score, std) == (100.0 - trainer.TARGET_CANDIDATES, 0.0)
+    assert (score, std) == (100.0 - 5, 0.0)
