@@ -1,8 +1,9 @@
 """`evojax-rl run LunarLander-v3 --seed S` (and the continuous env) with defaults solves it for at least 4 of the
-seeds 0-4: >= 200 over 100 episodes of Gymnasium's own env (issue 4's bar, the README table's runs) and of the JAX
-env it was trained in only.
+seeds 0-4 within 20 minutes each: >= 200 over 100 episodes of Gymnasium's own env (issue 4's bar, the README
+table's runs) and of the JAX env it was trained in. A run still going at 20 minutes is stopped and counts as a
+failing seed.
 
-Slow: five runs of 9-22 minutes each per env on 2 cores (README table), so these run only with `pytest -m slow`.
+Slow: five runs of 9-20 minutes each per env on 2 cores (README table), so these run only with `pytest -m slow`.
 """
 
 import json
@@ -12,12 +13,17 @@ import sys
 import pytest
 
 SEEDS = range(5)
+TIME_LIMIT_S = 20 * 60  # issue 4's bar for one run, compilation included
 
 
 def _scores(out, env_id: str, seed: int) -> tuple[float, float]:
-    """(Gymnasium, JAX) mean returns of a default run's champion over 100 episodes."""
-    run = subprocess.run([sys.executable, "-m", "evojax_rl", "run", env_id, "--seed", str(seed), "--out", str(out),
-                          "--quiet"], capture_output=True, text=True, timeout=1800)
+    """(Gymnasium, JAX) mean returns of a default run's champion over 100 episodes; -inf for a run over the
+    time limit."""
+    try:
+        run = subprocess.run([sys.executable, "-m", "evojax_rl", "run", env_id, "--seed", str(seed), "--out",
+                              str(out), "--quiet"], capture_output=True, text=True, timeout=TIME_LIMIT_S)
+    except subprocess.TimeoutExpired:
+        return -float("inf"), -float("inf")
     assert run.returncode == 0, run.stderr
     ev = subprocess.run([sys.executable, "-m", "evojax_rl", "eval", str(out), "--gym", "--episodes", "100", "--json"],
                         capture_output=True, text=True, timeout=900)
