@@ -35,6 +35,12 @@ def _use_all_cpu_cores() -> None:
         os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {flag}={os.cpu_count() or 1}".strip()
 
 
+def _add_cache_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--compile-cache", metavar="DIR", help=(
+        "persistent compilation cache folder, or `off` (default: $EVOJAX_RL_COMPILE_CACHE, "
+        "$JAX_COMPILATION_CACHE_DIR, else $XDG_CACHE_HOME/evojax-rl/jax)"))
+
+
 def _presets_epilog() -> str:
     from evojax_rl.settings import presets
 
@@ -62,6 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/ENV_ID-seedN-TIME)")
     run.add_argument("--force", action="store_true", help="overwrite a run folder that already holds a run")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_cache_flag(run)
 
     ev = sub.add_parser("eval", help="evaluate a run's champion")
     ev.add_argument("run_dir", type=Path, metavar="RUN_DIR")
@@ -69,6 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--gym", action="store_true", help="also evaluate in Gymnasium's own env")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_cache_flag(ev)
 
     ex = sub.add_parser("experiment", help="rerun one of the paper's studies (or `list`)")
     ex.add_argument("name", metavar="NAME", help="a study name, `all`, or `list`")
@@ -77,6 +85,7 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--env", metavar="ENV_ID", help="run the study on another env than the paper's")
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
                     help="override a setting for every variant (repeatable)")
+    _add_cache_flag(ex)
 
     sub.add_parser("envs", help="list the environments")
     sub.add_parser("presets", help="list the presets")
@@ -110,7 +119,7 @@ def _progress(total: int, quiet: bool):
 
 def cmd_run(args) -> int:
     import envs
-    from evojax_rl import run_dir, settings, trainer
+    from evojax_rl import compile_cache, run_dir, settings, trainer
 
     try:
         resolved = settings.resolve(args.env_id, args.preset, args.config, tuple(args.assignments),
@@ -123,6 +132,10 @@ def cmd_run(args) -> int:
         raise UsageError(str(err)) from None
 
     wall = time.perf_counter()
+    cache_dir = compile_cache.enable(args.compile_cache)
+    if not args.quiet:
+        print(f"evojax-rl: compiling the generation step and the champion evaluator "
+              f"(compile cache: {cache_dir or 'off'})", file=sys.stderr, flush=True)
     run_dir.write_config(out, args.env_id, resolved)
     log = run_dir.LogWriter(out)
     bar, progress = _progress(termination.generations, args.quiet)
@@ -152,6 +165,8 @@ def cmd_run(args) -> int:
         "env_steps": result.env_steps,
         "computed_steps": int(sum(m["computed_steps"] for m in result.history)),
         "compile_s": round(result.compile_s, 3),
+        "compile_cache": result.compile_cache,
+        "compile_cache_dir": None if cache_dir is None else str(cache_dir),
         "run_s": round(result.run_s, 3),
         "wall_s": round(wall, 3),
         "env_steps_per_s": round(result.env_steps / max(result.run_s, 1e-9), 1),
@@ -178,9 +193,10 @@ def cmd_eval(args) -> int:
     import jax
     import numpy as np
 
-    from evojax_rl import settings
+    from evojax_rl import compile_cache, settings
     from evojax_rl.rollout import episode_returns
 
+    compile_cache.enable(args.compile_cache)
     tuned = settings.resolve(env_id)  # the env's tuned evaluation schedule: it changes no result, only the speed
     run = jax.jit(lambda k, g: episode_returns(k, g, env, spec, args.episodes, chunk=tuned["eval.chunk"],
                                                skip_done=tuned["eval.skip_done"], refill=tuned["eval.refill"])[0])
@@ -227,8 +243,10 @@ def cmd_experiment(args) -> int:
             envs.make(args.env)
     except ValueError as err:
         raise UsageError(str(err)) from None
+    from evojax_rl import compile_cache
     from evojax_rl.experiments import report, runner
 
+    compile_cache.enable(args.compile_cache)
     args.out.mkdir(parents=True, exist_ok=True)
     for name in names:
         study = STUDIES[name]

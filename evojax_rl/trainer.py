@@ -18,7 +18,7 @@ import numpy as np
 
 import envs
 from envs.core import Env
-from evojax_rl import ga
+from evojax_rl import compile_cache, ga
 from evojax_rl.ga import GAConfig, GAParams, GAState, Task
 from evojax_rl.operators import elites
 from evojax_rl.rollout import Shaping, episode_returns
@@ -39,7 +39,10 @@ class Result:
       champion_std: the standard deviation of those returns.
       history: one metrics dict per generation (plain Python numbers).
       stop_reason: "generations", "target", "time_budget" or "stagnation".
-      compile_s: seconds spent compiling; run_s: seconds of the generation loop (compile excluded).
+      compile_s: seconds spent compiling (or loading from the persistent cache); run_s: seconds of the generation
+        loop (compile excluded).
+      compile_cache: what the persistent compilation cache did for this run's programs: "off", "hit", "miss" or
+        "partial" (`compile_cache.CacheUse.status`).
       env_steps: real env steps of the training generations (evaluation episodes excluded).
     """
 
@@ -52,6 +55,7 @@ class Result:
     compile_s: float
     run_s: float
     env_steps: int
+    compile_cache: str = "off"
 
 
 def make_evaluator(task: Task, config: GAConfig, episodes: int):
@@ -104,7 +108,9 @@ def evolve(
                        out_shardings=(shardings, replicated(jax.eval_shape(run_step, state, params)[1], mesh)))
     evaluator = make_evaluator(task, config, termination.eval_episodes)
     candidates_shape = jax.ShapeDtypeStruct((termination.candidates + 1, config.num_params), jnp.float32)
-    step, evaluator = _compile_concurrently(step.lower(state, params), evaluator.lower(key_eval, candidates_shape))
+    with compile_cache.watch() as cache_use:
+        step, evaluator = _compile_concurrently(step.lower(state, params),
+                                                evaluator.lower(key_eval, candidates_shape))
     compile_s = time.perf_counter() - t0
 
     history: list[dict[str, float]] = []
@@ -139,7 +145,8 @@ def evolve(
     final_key = jax.random.fold_in(key_eval, termination.generations)
     champion, score, std = _best_candidate(evaluator, final_key, evaluated, state, termination.candidates)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
-                  stop_reason=stop_reason, compile_s=compile_s, run_s=run_s, env_steps=ga.total_steps(state.env_steps))
+                  stop_reason=stop_reason, compile_s=compile_s, run_s=run_s, env_steps=ga.total_steps(state.env_steps),
+                  compile_cache=cache_use.status)
 
 
 def _compile_concurrently(*lowered):

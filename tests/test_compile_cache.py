@@ -1,0 +1,87 @@
+"""The persistent compilation cache: where it lives, that it can be moved and disabled, that a hit gives the cold
+run's results bit for bit, and that a bad cache folder costs one warning line, never a run."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from evojax_rl import compile_cache
+
+SMALL = ["CartPole-v1", "--pop", "64", "--generations", "3", "--set", "policy.hidden=[8]", "--set",
+         "termination.target=1000", "--quiet"]
+
+
+def _run(out: Path, *flags, env=None):
+    proc = subprocess.run([sys.executable, "-m", "evojax_rl", "run", *SMALL, "--out", str(out), *flags],
+                          capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return proc, json.loads((out / "summary.json").read_text())
+
+
+def _same_run(a: Path, b: Path) -> bool:
+    with np.load(a / "champion.npz") as ca, np.load(b / "champion.npz") as cb:
+        same_champion = ca["genome"].tobytes() == cb["genome"].tobytes()
+    return same_champion and (a / "log.csv").read_text() == (b / "log.csv").read_text()
+
+
+def _warnings(stderr: str) -> list[str]:
+    return [line for line in stderr.splitlines() if "warning" in line.lower()]
+
+
+def _entries(folder: Path) -> list[Path]:
+    return [p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")]
+
+
+def test_location_follows_flag_then_environment_then_xdg(monkeypatch, tmp_path):
+    for var in (compile_cache.ENV_VAR, "JAX_COMPILATION_CACHE_DIR"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert compile_cache.location() == tmp_path / "xdg" / "evojax-rl" / "jax"
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
+    assert compile_cache.location() == tmp_path / "jax"
+    monkeypatch.setenv(compile_cache.ENV_VAR, str(tmp_path / "ours"))
+    assert compile_cache.location() == tmp_path / "ours"
+    assert compile_cache.location(str(tmp_path / "flag")) == tmp_path / "flag"
+    assert compile_cache.location("off") is None
+    monkeypatch.setenv(compile_cache.ENV_VAR, "OFF")
+    assert compile_cache.location() is None
+
+
+def test_moved_cache_hits_with_identical_results_and_survives_corruption(tmp_path):
+    cache = tmp_path / "cache"
+    _, cold = _run(tmp_path / "cold", "--compile-cache", str(cache))
+    assert cold["compile_cache"] == "miss" and cold["compile_cache_dir"] == str(cache)
+    assert _entries(cache), "the cold run wrote no cache entry"
+
+    proc, warm = _run(tmp_path / "warm", "--compile-cache", str(cache))
+    assert warm["compile_cache"] == "hit" and not _warnings(proc.stderr)
+    assert _same_run(tmp_path / "cold", tmp_path / "warm")
+
+    for entry in _entries(cache):
+        entry.write_bytes(b"not a compiled program")
+    proc, recovered = _run(tmp_path / "corrupt", "--compile-cache", str(cache))
+    assert len(_warnings(proc.stderr)) == 1, proc.stderr
+    assert recovered["compile_cache"] == "miss"
+    assert _same_run(tmp_path / "cold", tmp_path / "corrupt")
+
+
+def test_disabled_cache_writes_nothing(tmp_path):
+    default = tmp_path / "default"
+    default.mkdir()
+    env = {**os.environ, compile_cache.ENV_VAR: str(default)}
+    proc, summary = _run(tmp_path / "run", "--compile-cache", "off", env=env)
+    assert summary["compile_cache"] == "off" and summary["compile_cache_dir"] is None
+    assert not list(default.iterdir()) and not _warnings(proc.stderr)
+
+
+def test_unwritable_cache_folder_costs_one_warning_line(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    proc, summary = _run(tmp_path / "run", "--compile-cache", str(blocker / "cache"))
+    warnings = _warnings(proc.stderr)
+    assert len(warnings) == 1 and "not writable" in warnings[0], proc.stderr
+    assert summary["compile_cache"] == "off" and summary["champion_mean_return"] > 0
