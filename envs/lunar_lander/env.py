@@ -132,12 +132,13 @@ def _update_flags(flags, begin, end):
     return jnp.where(end, False, jnp.where(begin, True, flags))
 
 
-def advance(state: State, main, side_dir, side, dispersion, force, params: Params):
+def advance(state: State, main, side_dir, side, dispersion, force, params: Params, airborne: bool = False):
     """One Gymnasium step after action parsing: wind, engines, world.Step, observation, reward, termination.
 
     `main`, `side` are engine powers (0 = off), `side_dir` +-1, `dispersion` `[2]` (Gymnasium's U(-1,1)/30 pair),
-    `force` `[2]` an extra force on the hull (N; the initial push at reset). Returns (obs, state, reward,
-    terminated) with the reward as if `prev_shaping` were set.
+    `force` `[2]` an extra force on the hull (N; the initial push at reset). `airborne` (static) skips the contact
+    and continuous-collision work where no body can be near the ground (reset's step). Returns (obs, state,
+    reward, terminated) with the reward as if `prev_shaping` were set.
     """
     windy = params.enable_wind & ~(state.leg_contact[0] | state.leg_contact[1])
     wind = jnp.where(windy, _wind_wave(state.wind_idx) * params.wind_power, 0.0)
@@ -146,7 +147,7 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
 
     hull = _engines(state.hull, main, side_dir, side, dispersion[0], dispersion[1])
     bodies = (hull, state.leg0, state.leg1)
-    manifolds, contacts, begin, end = solver.collide(bodies, state.contacts, state.terrain_y)
+    manifolds, contacts, begin, end = solver.collide(bodies, state.contacts, state.terrain_y, airborne)
     leg_contact = jnp.stack([
         _update_flags(state.leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
         for k in range(2)])
@@ -156,9 +157,9 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
     start = bodies
     bodies, contacts, joints, solved = solver.solve(
         bodies, manifolds, contacts, joints, (force[0] + wind, force[1]), torque, params.gravity,
-        params.velocity_iterations, params.position_iterations)
+        params.velocity_iterations, params.position_iterations, airborne)
     bodies, contacts, begin, end = solver.solve_toi(start, bodies, contacts, state.terrain_y,
-                                                    params.velocity_iterations)
+                                                    params.velocity_iterations, airborne)
     leg_contact = jnp.stack([
         _update_flags(leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
         for k in range(2)])
@@ -213,11 +214,13 @@ def reset_from_draws(heights, force, wind_idx, torque_idx, params: Params = Para
     """Gymnasium's reset with its random draws given: `heights` `[12]` U(0, H/2) terrain samples, `force` `[2]`
     U(-1000, 1000) N initial push, `wind_idx`, `torque_idx` int32 wind phases (unused without wind).
     Returns (obs, state) after the internal no-op step that Gymnasium's reset ends with (its dispersion draws do
-    not matter: no engine fires)."""
+    not matter: no engine fires). That step is airborne: the bodies start at y = H, the terrain reaches at most
+    H / 2, and one step of the initial push moves them by centimetres, so it compiles without the contact solver.
+    """
     zero = jnp.float32(0.0)
     state = initial_state(heights, force, wind_idx, torque_idx)
     obs, state, _, _ = advance(state, zero, zero, zero, jnp.zeros((2,), jnp.float32),
-                               jnp.asarray(force, jnp.float32), params)
+                               jnp.asarray(force, jnp.float32), params, airborne=True)
     return obs, state
 
 

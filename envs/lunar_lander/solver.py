@@ -92,11 +92,12 @@ def _no_manifolds():
     return jax.tree.map(lambda e: jnp.full((6,), e), EMPTY)
 
 
-def collide(bodies, old: Contacts, terrain_y):
+def collide(bodies, old: Contacts, terrain_y, airborne: bool = False):
     """Box2D's Collide for the 6 slots. Returns (manifolds [6 list], carried Contacts, begin [6], end [6]).
 
     `terrain_y` is `[11]` float32, the terrain vertex heights at x = 0, 2, ..., 20 m. `end[s]` flags old slot s,
-    `begin[s]` new slot s.
+    `begin[s]` new slot s. `airborne` (static): the caller knows no body is near the ground, so no manifold is
+    computed (or compiled); the slots' edges are still recorded.
     """
     poses, edges, near = [], [], []
     for b, (body, shape) in enumerate(zip(bodies, SHAPES)):
@@ -109,8 +110,9 @@ def collide(bodies, old: Contacts, terrain_y):
     ends = _edge_ends(jnp.stack(edges), terrain_y)
     stacked = tuple(jnp.stack([p[i] for p in poses]) for i in range(4))
     # Most agents fly well above the ground: only those near it pay for the manifolds, also when batched.
-    manifolds = _unstack(sparse.branch(jnp.any(jnp.stack(near)), lambda ops: _manifolds(*ops),
-                                       lambda ops: _no_manifolds(), (ends, stacked), width=0.25), 6)
+    manifolds = _unstack(_no_manifolds() if airborne else sparse.branch(
+        jnp.any(jnp.stack(near)), lambda ops: _manifolds(*ops), lambda ops: _no_manifolds(), (ends, stacked),
+        width=0.25), 6)
 
     fields = {f: [] for f in ("n1", "n2", "t1", "t2")}
     begin, touching_new = [], []
@@ -156,7 +158,7 @@ def _vel(b: Body):
 
 
 def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
-          velocity_iterations, position_iterations):
+          velocity_iterations, position_iterations, airborne: bool = False):
     """b2Island::Solve. `joint_impulses` is a pair of (px, py, lz, motor) tuples; `force` (fx, fy) N and `torque`
     N m act on the hull. Returns (bodies, contacts, joint_impulses, position_solved).
 
@@ -164,9 +166,12 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
     with no contact point solves its two joints only; batched, the others are solved in buffers of lanes
     (`envs.sparse.branch`), because most agents are in free flight most of the time. Buffers of half the batch:
     measured on the GA's evaluation of random agents (256 lanes per device), 15% faster than quarters.
+    `airborne` (static): no contact point anywhere, so only the joints-only island is compiled.
     """
     operands = (bodies, manifolds, contacts, joint_impulses, force, torque, gravity, velocity_iterations,
                 position_iterations)
+    if airborne:
+        return _island(*operands, slots=())
     return sparse.branch(jnp.any(contacts.count > 0), lambda ops: _island(*ops, slots=CONTACT_ORDER),
                          lambda ops: _island(*ops, slots=()), operands, width=0.5)
 
@@ -272,13 +277,16 @@ def _slot_edges(contacts: Contacts, terrain_y):
     return tuple(jax.tree.map(lambda x: x[:, j], edges) for j in range(2))
 
 
-def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations):
+def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations, airborne: bool = False):
     """Continuous collision for each body (`toi.resolve`, one trace for all three bodies via padded shapes).
 
     `start`, `end`: the bodies before and after the discrete solve. Returns (bodies, contacts, begin [6], end [6])
     with the events of slot 2 * body + j. Only agents whose sweep may hit an edge (`toi.may_hit`, a few per
     thousand steps) pay for the root finder and the sub-step, also when batched (`envs.sparse.branch`).
+    `airborne` (static): no sweep can reach an edge, so none is tested (or compiled).
     """
+    if airborne:
+        return _no_event(start, end, contacts, terrain_y, velocity_iterations)
     slot_edges = _slot_edges(contacts, terrain_y)
     hit = jax.vmap(lambda s0, s1, sh, e: jax.vmap(lambda e: toi.may_hit(s0, s1, sh, *e))(
         jax.tree.map(lambda *x: jnp.stack(x), *e)))(_stack(*start), _stack(*end), shape_data(SHAPES), slot_edges)
