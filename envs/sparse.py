@@ -1,4 +1,5 @@
-"""A per-agent branch whose expensive side costs only the agents that take it, also under `jax.vmap`.
+"""A per-agent branch, and a per-agent while loop, whose expensive part costs only the agents that need it, also
+under `jax.vmap`.
 
 Env code is written for one agent and batched with `vmap`, where `lax.cond` turns into a select: both branches run
 for every agent. That is ruinous when the expensive branch is rare, as LunarLander's continuous collision is (a
@@ -7,6 +8,11 @@ batched, it runs `cheap` for the whole batch, gathers the agents that need `expe
 lanes, runs `expensive` on each buffer (a `while_loop` over buffers: zero passes when no agent needs it) and
 scatters the results back. Per agent the result is the same as the `cond`'s; the buffers only change which lanes
 share a vector instruction.
+
+`while_loop` does the same for a loop whose trip count varies per agent (Box2D's position iterations stop when
+the agent's constraints are satisfied): batched, `lax.while_loop` runs every agent until the slowest one is done,
+so one agent needing 60 iterations makes the whole batch do 60; here the batch runs together for the first few
+iterations only, and the agents still running then finish in buffers of their own.
 """
 
 from __future__ import annotations
@@ -39,22 +45,76 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
             needed = jnp.broadcast_to(needed, (axis_size,))
         axes = jax.tree.map(lambda b: 0 if b else None, ops_batched)
         out = jax.vmap(cheap, in_axes=(axes,))(operands)
-        lanes_per_pass = min(width if isinstance(width, int) else max(1, int(width * axis_size)), axis_size)
-        count = jnp.sum(needed, dtype=jnp.int32)
-        # Lane ids of the agents that need it, in lane order, padded so every pass can slice a full buffer.
-        order = jnp.nonzero(needed, size=axis_size + lanes_per_pass, fill_value=0)[0].astype(jnp.int32)
-
-        def one_pass(carry):
-            start, out = carry
-            lanes = jax.lax.dynamic_slice(order, (start,), (lanes_per_pass,))
-            real = start + jnp.arange(lanes_per_pass, dtype=jnp.int32) < count
-            picked = jax.tree.map(lambda x, b: x[lanes] if b else x, operands, ops_batched)
-            result = jax.vmap(expensive, in_axes=(axes,))(picked)
-            target = jnp.where(real, lanes, axis_size)  # padding lanes write out of bounds: dropped
-            out = jax.tree.map(lambda o, r: o.at[target].set(r, mode="drop"), out, result)
-            return start + lanes_per_pass, out
-
-        _, out = jax.lax.while_loop(lambda c: c[0] < count, one_pass, (jnp.int32(0), out))
+        out = _buffered(operands, ops_batched, needed, _lanes(width, axis_size), axis_size, out,
+                        lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked))
         return out, jax.tree.map(lambda _: True, out)
 
     return run(needed, operands)
+
+
+def _lanes(width: int | float, axis_size: int) -> int:
+    """Lanes per buffer: `width` lanes (int) or that fraction of the batch (float), at least 1, at most all."""
+    return min(width if isinstance(width, int) else max(1, int(width * axis_size)), axis_size)
+
+
+def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: int, carry, run_buffer):
+    """Runs `run_buffer(picked operands, picked carry)` on buffers of `lanes_per_pass` of the lanes where `needed`
+    (a `while_loop` over buffers: zero passes when none is) and writes the results into `carry` (batched leaves
+    `[axis_size, ...]`). Padding lanes repeat lane 0 and write out of bounds: dropped."""
+    count = jnp.sum(needed, dtype=jnp.int32)
+    order = jnp.nonzero(needed, size=axis_size + lanes_per_pass, fill_value=0)[0].astype(jnp.int32)
+
+    def one_pass(state):
+        start, carry = state
+        lanes = jax.lax.dynamic_slice(order, (start,), (lanes_per_pass,))
+        real = start + jnp.arange(lanes_per_pass, dtype=jnp.int32) < count
+        picked = jax.tree.map(lambda x, b: x[lanes] if b else x, operands, operand_axes)
+        result = run_buffer(picked, jax.tree.map(lambda x: x[lanes], carry))
+        target = jnp.where(real, lanes, axis_size)
+        return start + lanes_per_pass, jax.tree.map(lambda o, r: o.at[target].set(r, mode="drop"), carry, result)
+
+    return jax.lax.while_loop(lambda s: s[0] < count, one_pass, (jnp.int32(0), carry))[1]
+
+
+def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any], Any], operands: Any, init: Any,
+               together: int = 2, width: int | float = 32) -> Any:
+    """`lax.while_loop(lambda c: cond(operands, c), lambda c: body(operands, c), init)` per agent.
+
+    `operands` are loop constants; like `branch`'s functions, `cond` and `body` must not close over traced values.
+    Batched, every agent is iterated in lockstep (finished ones masked) for at most `together` iterations; the
+    agents still running then go on in buffers of `width` lanes (an int, or a fraction of the batch), each buffer
+    until its own slowest agent is done. Every agent gets exactly the iterations its own loop would.
+    """
+
+    @custom_vmap
+    def run(operands, init):
+        return jax.lax.while_loop(lambda c: cond(operands, c), lambda c: body(operands, c), init)
+
+    @run.def_vmap
+    def batched(axis_size, in_batched, operands, init):
+        ops_batched, init_batched = in_batched
+        carry = jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *jnp.shape(x))), init,
+                             init_batched)
+        axes = jax.tree.map(lambda b: 0 if b else None, ops_batched)
+        conds = jax.vmap(cond, in_axes=(axes, 0))
+        bodies = jax.vmap(body, in_axes=(axes, 0))
+
+        def lockstep(state):
+            n, carry = state
+            running = conds(operands, carry)
+            stepped = bodies(operands, carry)
+            keep = lambda new, old: jnp.where(running.reshape(-1, *[1] * (old.ndim - 1)), new, old)  # noqa: E731
+            return n + 1, jax.tree.map(keep, stepped, carry)
+
+        _, carry = jax.lax.while_loop(lambda s: (s[0] < together) & jnp.any(conds(operands, s[1])), lockstep,
+                                      (jnp.int32(0), carry))
+
+        def finish(picked_ops, picked):
+            return jax.vmap(lambda o, c: jax.lax.while_loop(lambda x: cond(o, x), lambda x: body(o, x), c),
+                            in_axes=(axes, 0))(picked_ops, picked)
+
+        carry = _buffered(operands, ops_batched, conds(operands, carry), _lanes(width, axis_size), axis_size, carry,
+                          finish)
+        return carry, jax.tree.map(lambda _: True, carry)
+
+    return run(operands, init)

@@ -67,3 +67,34 @@ def test_nested_vmap_and_scan():
                 c = np.float32(c * np.float32(0.9)) if c >= 0.5 else np.float32(c + np.float32(0.2))
                 ref[i, j, t] = c
     np.testing.assert_allclose(out, ref, rtol=1e-6)
+
+
+def _halvings(ops, carry):
+    """One halving of x, counted (looped while x is above the limit: a per-agent trip count of 0 to ~18)."""
+    del ops
+    x, n = carry
+    return x * 0.5, n + 1
+
+
+def _above(ops, carry):
+    return carry[0] >= ops
+
+
+@pytest.mark.parametrize("together,width", [(0, 1), (2, 3), (2, 0.25), (50, 32)])
+def test_while_loop_batched_equals_each_agents_loop(together, width):
+    x = jnp.exp(jax.random.uniform(jax.random.PRNGKey(2), (41,), minval=-1.0, maxval=12.0))
+    limit = jnp.float32(1.0)  # an unbatched operand
+    run = jax.jit(jax.vmap(lambda xi, lim: sparse.while_loop(_above, _halvings, lim, (xi, jnp.int32(0)),
+                                                             together=together, width=width), in_axes=(0, None)))
+    out_x, out_n = run(x, limit)
+    for xi, ox, on in zip(np.asarray(x), np.asarray(out_x), np.asarray(out_n)):
+        ref_x, ref_n = jax.lax.while_loop(lambda c: _above(limit, c), lambda c: _halvings(limit, c),
+                                          (jnp.float32(xi), jnp.int32(0)))
+        assert ox == ref_x and on == ref_n
+    assert np.asarray(out_n).max() > 10 and np.asarray(out_n).min() == 0  # stragglers and agents with no iteration
+
+
+def test_while_loop_unbatched_is_a_while_loop():
+    out = jax.jit(lambda x: sparse.while_loop(_above, _halvings, jnp.float32(1.0), (x, jnp.int32(0))))(
+        jnp.float32(100.0))
+    assert int(out[1]) == 7 and float(out[0]) == pytest.approx(100.0 / 128)

@@ -238,7 +238,8 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
         pos.append((b.x + h * vx, b.y + h * vy, b.a + h * w))
         vel[i] = (vx, vy, w)
 
-    def position_iteration(carry):
+    def position_iteration(ops, carry):
+        manifolds, jcons, _ = ops
         i, _, pos = carry
         pos = list(pos)
         min_sep = jnp.float32(0.0)
@@ -253,8 +254,14 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
             ok = ok & jok
         return i + 1, ok, tuple(pos)
 
-    _, solved, pos = jax.lax.while_loop(lambda c: (c[0] < position_iterations) & ~c[1], position_iteration,
-                                        (jnp.int32(0), jnp.bool_(False), tuple(pos)))
+    def unsolved(ops, carry):
+        return (carry[0] < ops[2]) & ~carry[1]
+
+    # Box2D stops iterating when the constraints are satisfied: after one iteration in 98.8% of the steps of
+    # landing heuristic agents, two in 0.8%, up to all 60 in a few per 10,000. Batched in lockstep, that rare
+    # agent made every agent of its batch run 60; here the stragglers finish in buffers of their own.
+    _, solved, pos = sparse.while_loop(unsolved, position_iteration, (manifolds, jcons, position_iterations),
+                                       (jnp.int32(0), jnp.bool_(False), tuple(pos)), together=2, width=32)
     bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))
     return bodies, contacts, jimps, solved
 
