@@ -72,9 +72,8 @@ def _lane_step(env: Env, skip_done: bool):
 
     def frozen(ops):
         _, state, _, obs, _ = ops
-        _, _, reward, terminated, truncated = jax.eval_shape(live, ops)
-        return (obs, state, jnp.zeros(reward.shape, reward.dtype), jnp.ones(terminated.shape, terminated.dtype),
-                jnp.zeros(truncated.shape, truncated.dtype))
+        # The env interface's scalar reward and flags (`envs.core`): no trace of the step just for their shapes.
+        return obs, state, jnp.float32(0.0), jnp.bool_(True), jnp.bool_(False)
 
     def one(key, state, action, obs, done, params):
         ops = (key, state, action, obs, params)
