@@ -257,9 +257,9 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
     def unsolved(ops, carry):
         return (carry[0] < ops[2]) & ~carry[1]
 
-    # Box2D stops iterating when the constraints are satisfied: after one iteration in 98.8% of the steps of
-    # landing heuristic agents, two in 0.8%, up to all 60 in a few per 10,000. Batched in lockstep, that rare
-    # agent made every agent of its batch run 60; here the stragglers finish in buffers of their own.
+    # Box2D stops iterating when the constraints are satisfied: over 240 steps of 1024 heuristic agents, after
+    # one iteration in 98.8% of the island solves, two in 0.8%, up to all 60 in a few dozen of 384,000. Batched
+    # in lockstep, that rare agent made every agent of its batch run 60; here the stragglers finish apart.
     _, solved, pos = sparse.while_loop(unsolved, position_iteration, (manifolds, jcons, position_iterations),
                                        (jnp.int32(0), jnp.bool_(False), tuple(pos)), together=2, width=32)
     bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))

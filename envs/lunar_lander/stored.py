@@ -15,8 +15,15 @@ import jax.numpy as jnp
 
 
 def runtime_one(n) -> jax.Array:
-    """float32 1.0 that XLA cannot constant-fold: n / n of a traced value `n` (clamped to >= 1 first)."""
-    n = jnp.maximum(jnp.asarray(n, jnp.float32), 1.0)
+    """float32 1.0 that XLA cannot constant-fold: n / n of `n` (clamped to >= 1 first) behind an optimization
+    barrier.
+
+    The barrier matters whenever `n` is a constant of the compiled program, as the default iteration counts are
+    when the env params are closed over (the GA's evaluation): XLA then folded n / n to 1, dropped every `store`,
+    and duplicated the chains again. Measured on a trained LunarLander population, 1024 agents x 4 episodes over
+    2 devices: 59k real env-steps/s without the barrier, 132k with it (as fast as with traced params).
+    """
+    n = jax.lax.optimization_barrier(jnp.maximum(jnp.asarray(n, jnp.float32), 1.0))
     return n / n
 
 
