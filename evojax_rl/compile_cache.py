@@ -1,7 +1,8 @@
 """JAX's persistent compilation cache, so a program is compiled once per machine rather than once per run.
 
 Compiling LunarLander's generation step takes most of a minute; with the cache a later run of the same shapes
-loads the compiled program from disk in well under a second. The CLI turns it on by default; library users call
+skips XLA's compilation (a 2-generation LunarLander-v3 run: compile_s 62.6 s cold, 15.9 s with a hit, most of it
+tracing the program, which JAX needs for the cache key). The CLI turns it on by default; library users call
 `enable()` themselves (or set JAX's own `jax_compilation_cache_dir`).
 
 Where the cache lives, first match wins:
@@ -116,6 +117,8 @@ def _fold_cache_warnings() -> None:
     """Shows JAX's cache warnings (one per program that found a corrupt entry or failed to write one) as a single
     line, the first one's reason; every other warning is shown as before."""
     show = warnings.showwarning
+    if getattr(show, "folds_cache_warnings", False):  # enable() called again: one folding hook is enough
+        return
     said = []
 
     def show_folded(message, category, filename, lineno, file=None, line=None):
@@ -128,4 +131,5 @@ def _fold_cache_warnings() -> None:
             print(f"evojax-rl: warning: the compile cache could not be used ({reason}); compiling afresh",
                   file=sys.stderr)
 
+    show_folded.folds_cache_warnings = True
     warnings.showwarning = show_folded

@@ -225,8 +225,9 @@ def reset_from_draws(heights, force, wind_idx, torque_idx, params: Params = Para
 
 
 # reset and the two steps are jitted so that each is traced once per process and batch shape: the generation
-# step and the champion evaluator, and both sides of every `envs.sparse` branch, reuse the one trace (warm
-# start of a LunarLander run with a cache hit: compile_s 23.2 s -> 15.9 s; cold: 73.0 s -> 62.6 s).
+# step and the champion evaluator, and both sides of every `envs.sparse` branch, reuse the one trace. With the
+# rollout's shape-only trace of the step removed in the same commit, a 2-generation LunarLander run's compile_s
+# went 23.2 s -> 15.9 s with a cache hit and 73.0 s -> 62.6 s cold.
 @jax.jit
 def reset(key: jax.Array, params: Params = Params()):
     """Keyed reset: draws the terrain, the initial force and the wind phases, then `reset_from_draws`."""
