@@ -40,8 +40,9 @@ SPEC = PolicySpec(obs_size=4, hidden=(16,), action_size=2, discrete=True)
 def populations(max_pop: int) -> dict[str, np.ndarray]:
     """`[max_pop, D]` genomes of each benchmark population (smaller pops take the first rows)."""
     env = envs.make("CartPole-v1")
-    config, params, termination = settings.build(settings.resolve("CartPole-v1", overrides={"seed": 2}), env)
-    champion = evolve(env, config, params, termination, seed=2).champion
+    config, params, evaluation, termination = settings.build(settings.resolve("CartPole-v1", overrides={"seed": 2}),
+                                                             env)
+    champion = evolve(env, config, params, termination, evaluation=evaluation, seed=2).champion
     mutants = mutate(jax.random.key(1), np.tile(champion, (max_pop, 1)), "gaussian", 0.1, 0.1, 1.0)
     return {"random": np.asarray(random_genomes(jax.random.key(0), max_pop, SPEC.num_params, 1.0)),
             "evolved": np.asarray(mutants)}

@@ -52,7 +52,7 @@ def main():
     args = ap.parse_args()
 
     env = envs.make("LunarLander-v3")
-    config, _, _ = settings.build(settings.resolve("LunarLander-v3"), env)
+    config, _, _, _ = settings.build(settings.resolve("LunarLander-v3"), env)
     genomes = random_genomes(jax.random.key(0), args.pop, config.num_params, 1.0)
     mesh = default_mesh(args.pop)
     print(f"devices: {jax.devices()}; pop {args.pop} x {args.episodes} episodes, horizon {args.horizon}, "

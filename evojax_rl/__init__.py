@@ -1,8 +1,9 @@
 """evojax-rl: a genetic algorithm that evolves neural-network policies for RL tasks, vectorised in JAX.
 
     import evojax_rl as ejr
-    config, params, termination = ejr.settings.build(ejr.settings.resolve("CartPole-v1"), envs.make("CartPole-v1"))
-    result = ejr.evolve("CartPole-v1", config, params, termination)
+    config, params, evaluation, termination = ejr.settings.build(ejr.settings.resolve("CartPole-v1"),
+                                                                 envs.make("CartPole-v1"))
+    result = ejr.evolve("CartPole-v1", config, params, termination, evaluation=evaluation)
 
 Submodules load on first use, so that importing the package (e.g. for the CLI) does not start jax before the CLI
 has chosen its XLA flags.
@@ -16,17 +17,18 @@ _LAZY = {
     "GAConfig": ("evojax_rl.ga", "GAConfig"),
     "GAParams": ("evojax_rl.ga", "GAParams"),
     "GAState": ("evojax_rl.ga", "GAState"),
-    "Task": ("evojax_rl.ga", "Task"),
     "init": ("evojax_rl.ga", "init"),
     "ask": ("evojax_rl.ga", "ask"),
     "tell": ("evojax_rl.ga", "tell"),
-    "step": ("evojax_rl.ga", "step"),
+    "EvalConfig": ("evojax_rl.evaluation", "EvalConfig"),
+    "Task": ("evojax_rl.evaluation", "Task"),
+    "generation_step": ("evojax_rl.trainer", "generation_step"),
+    "Termination": ("evojax_rl.trainer", "Termination"),
     "PolicySpec": ("evojax_rl.policy", "PolicySpec"),
     "evaluate": ("evojax_rl.rollout", "evaluate"),
-    "Termination": ("evojax_rl.settings", "Termination"),
 }
-_SUBMODULES = ("deploy", "fitness", "ga", "operators", "policy", "rollout", "run_dir", "schedules", "settings",
-               "trainer")
+_SUBMODULES = ("deploy", "evaluation", "fitness", "ga", "operators", "policy", "rollout", "run_dir", "schedules",
+               "schema", "settings", "trainer")
 
 __all__ = [*_LAZY, *_SUBMODULES]
 

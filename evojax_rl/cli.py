@@ -125,7 +125,7 @@ def cmd_run(args) -> int:
         resolved = settings.resolve(args.env_id, args.preset, args.config, tuple(args.assignments),
                                     _flag_overrides(args))
         env = envs.make(args.env_id)
-        config, params, termination = settings.build(resolved, env)
+        config, params, evaluation, termination = settings.build(resolved, env)
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         out = run_dir.prepare(args.out or Path("runs") / f"{args.env_id}-seed{resolved['seed']}-{stamp}", args.force)
     except ValueError as err:
@@ -145,7 +145,8 @@ def cmd_run(args) -> int:
         progress(generation, metrics)
 
     try:
-        result = trainer.evolve(env, config, params, termination, seed=resolved["seed"], progress_fn=on_generation)
+        result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=resolved["seed"],
+                                progress_fn=on_generation)
     finally:
         log.close()
         if bar is not None:

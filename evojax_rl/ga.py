@@ -1,4 +1,8 @@
-"""The genetic algorithm: static `GAConfig`, numeric `GAParams`, `GAState` pytree; `init / ask / tell / step`.
+"""The genetic algorithm: static `GAConfig`, numeric `GAParams`, `GAState` pytree; `init / ask / tell`.
+
+The strategy knows genomes and their fitness, not how fitness was obtained (evosax's split): evaluating a
+population on an env is `evojax_rl.evaluation`, and a whole generation (ask, evaluate, tell) is
+`evojax_rl.trainer.generation_step`.
 
 One generation (`tell`), on the `[pop, D]` population and its `[pop]` fitness (maximised):
 
@@ -23,26 +27,25 @@ import chex
 import jax
 import jax.numpy as jnp
 
-from envs.core import Env
-from evojax_rl import operators
+from evojax_rl import operators, schema
 from evojax_rl.fitness import frontier as frontier_fitness
 from evojax_rl.fitness import sharing
 from evojax_rl.operators import selection as selection_ops
 from evojax_rl.policy import PolicySpec, random_genomes
-from evojax_rl.rollout import RolloutStats, Shaping, evaluate
 from evojax_rl.schedules import KINDS as SCHEDULE_KINDS
 from evojax_rl.schedules import make_schedule
+from evojax_rl.schema import setting
 
 
 @dataclasses.dataclass(frozen=True)
 class GAConfig:
-    """Static choices and shapes (hashable; a change recompiles).
+    """Static choices and shapes of the strategy (hashable; a change recompiles). How fitness is obtained is not
+    the strategy's business: see `evojax_rl.evaluation`.
 
     Attributes:
-      policy: the network every genome encodes.
+      policy: the network every genome encodes (its genome length and observation size).
       pop_size: agents per generation.
       generations: the run's planned length; schedules decay over it.
-      episodes: evaluation episodes per agent and generation (fitness is their mean return).
       elites: agents carried over unchanged.
       selection: `truncation`, `tournament` or `roulette`.
       selection_size: truncation's breeding pool (the paper's "selection size").
@@ -56,79 +59,39 @@ class GAConfig:
       sharing_reference: 0: exact niche counts over all pairs (chunked); n > 0: estimate against n sampled agents.
       frontier: whether selection adds the frontier exploration bonus.
       frontier_decay: schedule kind of the frontier weight.
-      horizon_start: 0: full episodes. n > 0: episodes are cut at n steps at first, growing linearly to the
-        env's time limit at `horizon_full` of the run (a truncation schedule; shapes stay static).
-      horizon_full: fraction of the run after which episodes have their full length.
-      chunk: agents evaluated at once per device.
-      common_episodes: every agent of a generation plays the same episodes.
-      compaction: shrink factors of the running-lane buffer during evaluation (`evojax_rl.rollout`); each level
-        compiles the env step once more, so an env with a large step (LunarLander) may turn it off with ().
-      skip_done: step only running lanes during evaluation (one compilation; for envs with an expensive step).
-      refill: evaluate each device's episodes as a queue over `chunk * episodes` lanes (`rollout.evaluate`).
     """
 
     policy: PolicySpec
-    pop_size: int = 1024
-    generations: int = 100
-    episodes: int = 1
-    elites: int = 8
-    selection: str = "tournament"
-    selection_size: int = 64
-    tournament_size: int = 4
-    crossover: str = "uniform"
-    crossover_points: int = 2
-    mutation: str = "gaussian"
-    mutation_decay: str = "constant"
-    immigrant_decay: str = "gaussian"
-    sharing: bool = False
-    sharing_reference: int = 0
-    frontier: bool = False
-    frontier_decay: str = "constant"
-    horizon_start: int = 0
-    horizon_full: float = 0.5
-    chunk: int = 4096
-    common_episodes: bool = True
-    compaction: tuple[int, ...] = (8, 8)
-    skip_done: bool = False
-    refill: bool = False
+    pop_size: int = setting(1024, "pop", "population size", low=2)
+    generations: int = setting(100, "generations", "generations (also the length the schedules decay over)", low=1)
+    elites: int = setting(8, "elites", "fittest agents carried over unchanged", low=0)
+    selection: str = setting("tournament", "selection.kind", "parent selection",
+                             choices=tuple(operators.SELECTORS))
+    selection_size: int = setting(64, "selection.size", "truncation's breeding pool", low=1)
+    tournament_size: int = setting(4, "selection.tournament_size", "contestants per tournament", low=1)
+    crossover: str = setting("uniform", "crossover.kind", "crossover of a parent pair",
+                             choices=tuple(operators.CROSSOVERS))
+    crossover_points: int = setting(2, "crossover.points", "cuts of multi_point crossover", low=1)
+    mutation: str = setting("gaussian", "mutation.kind",
+                            f"{' | '.join(operators.MUTATORS)}, or a mixture such as random_reset+swap")
+    mutation_decay: str = setting("constant", "mutation.decay", "schedule of p_m and sigma", choices=SCHEDULE_KINDS)
+    immigrant_decay: str = setting("gaussian", "immigrants.decay", "schedule of the random-agent probability",
+                                   choices=SCHEDULE_KINDS)
+    sharing: bool = setting(False, "sharing.enabled", "fitness sharing on/off")
+    sharing_reference: int = setting(0, "sharing.reference",
+                                     "0: exact niche counts; n: estimate against n sampled agents", low=0)
+    frontier: bool = setting(False, "frontier.enabled", "frontier exploration bonus on/off")
+    frontier_decay: str = setting("constant", "frontier.decay", "schedule of the bonus weight", choices=SCHEDULE_KINDS)
 
     def __post_init__(self):
-        def fail(field, value, allowed):
-            raise ValueError(f"{field}: {value!r} is not allowed; {allowed}")
-
-        if self.pop_size < 2:
-            fail("pop", self.pop_size, "it must be at least 2")
-        if not 0 <= self.elites < self.pop_size:
-            fail("elites", self.elites, f"it must be in [0, pop) = [0, {self.pop_size})")
-        if self.generations < 1:
-            fail("generations", self.generations, "it must be at least 1")
-        if self.episodes < 1:
-            fail("episodes", self.episodes, "it must be at least 1")
-        if self.selection not in operators.SELECTORS:
-            fail("selection.kind", self.selection, f"allowed: {', '.join(operators.SELECTORS)}")
-        if self.selection == "truncation" and not 1 <= self.selection_size <= self.pop_size:
-            fail("selection.size", self.selection_size, f"it must be in [1, pop] = [1, {self.pop_size}]")
-        if self.selection == "tournament" and not 1 <= self.tournament_size <= self.pop_size:
-            fail("selection.tournament_size", self.tournament_size, f"it must be in [1, pop] = [1, {self.pop_size}]")
-        if self.crossover not in operators.CROSSOVERS:
-            fail("crossover.kind", self.crossover, f"allowed: {', '.join(operators.CROSSOVERS)}")
-        if self.crossover_points < 1:
-            fail("crossover.points", self.crossover_points, "it must be at least 1")
+        schema.check(self)
         operators.parse_kind(self.mutation)
-        for field, kind in (("mutation.decay", self.mutation_decay), ("immigrants.decay", self.immigrant_decay),
-                            ("frontier.decay", self.frontier_decay)):
-            if kind not in SCHEDULE_KINDS:
-                fail(field, kind, f"allowed: {', '.join(SCHEDULE_KINDS)}")
-        if self.sharing_reference < 0:
-            fail("sharing.reference", self.sharing_reference, "it must be 0 (exact) or a positive sample size")
-        if self.horizon_start < 0:
-            fail("horizon.start", self.horizon_start, "it must be 0 (off) or a positive step count")
-        if not 0.0 < self.horizon_full <= 1.0:
-            fail("horizon.full_at", self.horizon_full, "it must be in (0, 1]")
-        if self.chunk < 1:
-            fail("eval.chunk", self.chunk, "it must be at least 1")
-        if any(f < 2 for f in self.compaction):
-            fail("eval.compaction", list(self.compaction), "each shrink factor must be at least 2 ([] turns it off)")
+        if self.elites >= self.pop_size:
+            raise ValueError(f"elites: {self.elites!r} is not allowed; allowed: < pop ({self.pop_size})")
+        for key, value, used in (("selection.size", self.selection_size, self.selection == "truncation"),
+                                 ("selection.tournament_size", self.tournament_size, self.selection == "tournament")):
+            if used and value > self.pop_size:
+                raise ValueError(f"{key}: {value!r} is not allowed; allowed: <= pop ({self.pop_size})")
 
     @property
     def num_params(self) -> int:
@@ -153,39 +116,25 @@ class GAParams:
       frontier_decay_rate: decay parameter of `GAConfig.frontier_decay`.
     """
 
-    crossover_rate: Any = 0.5
-    mutation_rate: Any = 0.1
-    mutation_sigma: Any = 0.1
-    mutation_decay_rate: Any = 0.1
-    init_scale: Any = 1.0
-    immigrant_p_init: Any = 0.0
-    immigrant_decay_rate: Any = 0.3
-    sharing_radius: Any = 0.1
-    sharing_alpha: Any = 1.0
-    frontier_weight: Any = 0.0
-    frontier_decay_rate: Any = 0.1
+    crossover_rate: Any = setting(0.5, "crossover.rate", "probability a parent pair is crossed", low=0.0, high=1.0)
+    mutation_rate: Any = setting(0.1, "mutation.rate", "per-gene mutation probability p_m", low=0.0, high=1.0)
+    mutation_sigma: Any = setting(0.1, "mutation.sigma", "gaussian mutation step", low=0.0)
+    mutation_decay_rate: Any = setting(0.1, "mutation.decay_rate", "decay parameter of the mutation schedule",
+                                       low=0.0)
+    init_scale: Any = setting(1.0, "policy.init_scale", "random agents draw genes from U(-s, s)", low=0.0)
+    immigrant_p_init: Any = setting(0.0, "immigrants.p_init", "random-agent probability at the start",
+                                    low=0.0, high=1.0)
+    immigrant_decay_rate: Any = setting(0.3, "immigrants.decay_rate",
+                                        "decay parameter (gaussian: sigma, exponential: fraction left)", low=0.0)
+    sharing_radius: Any = setting(0.1, "sharing.radius", "niche radius (RMS per-gene distance)", low=0.0)
+    sharing_alpha: Any = setting(1.0, "sharing.alpha", "sharing exponent", low=0.0)
+    frontier_weight: Any = setting(0.0, "frontier.weight", "bonus weight at the start", low=0.0)
+    frontier_decay_rate: Any = setting(0.1, "frontier.decay_rate", "decay parameter of the bonus schedule", low=0.0)
 
 
 def check_params(params: GAParams) -> None:
-    """Raises ValueError naming the first out-of-range value of concrete `params`."""
-    checks = (
-        ("crossover.rate", params.crossover_rate, 0.0, 1.0),
-        ("mutation.rate", params.mutation_rate, 0.0, 1.0),
-        ("immigrants.p_init", params.immigrant_p_init, 0.0, 1.0),
-        ("mutation.sigma", params.mutation_sigma, 0.0, None),
-        ("sharing.radius", params.sharing_radius, 0.0, None),
-        ("sharing.alpha", params.sharing_alpha, 0.0, None),
-        ("frontier.weight", params.frontier_weight, 0.0, None),
-        ("policy.init_scale", params.init_scale, 0.0, None),
-        ("mutation.decay_rate", params.mutation_decay_rate, 0.0, None),
-        ("immigrants.decay_rate", params.immigrant_decay_rate, 0.0, None),
-        ("frontier.decay_rate", params.frontier_decay_rate, 0.0, None),
-    )
-    for field, value, low, high in checks:
-        value = float(value)
-        if not (value >= low and (high is None or value <= high)):
-            allowed = f"[{low:g}, {high:g}]" if high is not None else f">= {low:g}"
-            raise ValueError(f"{field}: {value:g} is out of range; allowed: {allowed}")
+    """Raises ValueError naming the first out-of-range value of concrete scalar `params`."""
+    schema.check(params)
 
 
 @chex.dataclass(frozen=True)
@@ -199,7 +148,6 @@ class GAState:
       generation: int32, generations told so far.
       key: PRNG key of the run.
       frontier_low, frontier_high: `[obs_size]` lowest / highest value of each observation dimension reached.
-      env_steps: int32 `[2]` real env steps so far as (high, low) words of base 2**30 (no 64-bit ints on jax).
     """
 
     population: jax.Array
@@ -210,22 +158,6 @@ class GAState:
     key: jax.Array
     frontier_low: jax.Array
     frontier_high: jax.Array
-    env_steps: jax.Array
-
-
-_WORD = 2**30
-
-
-def add_steps(counter: jax.Array, steps: jax.Array) -> jax.Array:
-    """Adds `steps` (int32, < 2**30) to a (high, low) `[2]` counter."""
-    low = counter[1] + steps
-    return jnp.stack([counter[0] + low // _WORD, low % _WORD])
-
-
-def total_steps(counter) -> int:
-    """The (high, low) counter as a Python int."""
-    high, low = (int(x) for x in counter)
-    return high * _WORD + low
 
 
 def init(key: jax.Array, config: GAConfig, params: GAParams) -> GAState:
@@ -241,7 +173,6 @@ def init(key: jax.Array, config: GAConfig, params: GAParams) -> GAState:
         key=k_run,
         frontier_low=jnp.full((obs_size,), jnp.inf, jnp.float32),
         frontier_high=jnp.full((obs_size,), -jnp.inf, jnp.float32),
-        env_steps=jnp.zeros((2,), jnp.int32),
     )
 
 
@@ -272,15 +203,16 @@ def tell(
     fitness: jax.Array,
     config: GAConfig,
     params: GAParams,
-    stats: Optional[RolloutStats] = None,
+    obs_min: Optional[jax.Array] = None,
+    obs_max: Optional[jax.Array] = None,
     obs_scale: Optional[jax.Array] = None,
 ) -> GAState:
     """Breeds the next generation from the evaluated population (see the module docstring).
 
     Args:
       fitness: `[pop]` raw fitness of `ask(state)`'s population (NaN/inf count as the worst).
-      stats: the evaluation's `RolloutStats`; needed when `config.frontier` (for the observation extremes) and to
-        count env steps.
+      obs_min, obs_max: `[pop, obs_size]` extremes of the observations each agent saw while it was evaluated;
+        they advance the frontier, and `config.frontier` needs them for its bonus.
       obs_scale: `[obs_size]` scale of each observation dimension for the frontier bonus.
     """
     k_share, k_a, k_b, k_cross, k_mut, k_imm, k_next = jax.random.split(state.key, 7)
@@ -290,12 +222,11 @@ def tell(
 
     score = fitness
     frontier_low, frontier_high = state.frontier_low, state.frontier_high
-    if stats is not None:
+    if obs_min is not None:
         if config.frontier:
-            bonus = frontier_fitness.bonus(stats.obs_min, stats.obs_max, frontier_low, frontier_high, obs_scale)
+            bonus = frontier_fitness.bonus(obs_min, obs_max, frontier_low, frontier_high, obs_scale)
             score = score + now["frontier_weight"] * bonus
-        frontier_low, frontier_high = frontier_fitness.advance(stats.obs_min, stats.obs_max, frontier_low,
-                                                               frontier_high)
+        frontier_low, frontier_high = frontier_fitness.advance(obs_min, obs_max, frontier_low, frontier_high)
     if config.sharing:
         score = sharing.share(k_share, score, population, params.sharing_radius, params.sharing_alpha,
                               config.sharing_reference)
@@ -326,62 +257,4 @@ def tell(
         key=k_next,
         frontier_low=frontier_low,
         frontier_high=frontier_high,
-        env_steps=state.env_steps if stats is None else add_steps(state.env_steps, jnp.sum(stats.real_steps)),
     )
-
-
-@dataclasses.dataclass(frozen=True)
-class Task:
-    """What `step` evaluates on: an env, its params, and the evaluation's options (static under jit).
-
-    Attributes:
-      env: the `envs.Env`.
-      env_params: its `Params` (None: the env's defaults).
-      shaping: optional reward-shaping hook applied inside the rollout.
-      mesh: optional 1-D device mesh (axis "pop") to shard the population over.
-    """
-
-    env: Env
-    env_params: Any = None
-    shaping: Optional[Shaping] = None
-    mesh: Any = None
-
-    @property
-    def obs_scale(self) -> jax.Array:
-        return jnp.asarray(self.env.obs_high, jnp.float32) - jnp.asarray(self.env.obs_low, jnp.float32)
-
-
-def horizon(state: GAState, config: GAConfig, time_limit: int) -> jax.Array:
-    """Episode step cap for `state.generation` (the truncation schedule; the full limit when it is off)."""
-    if config.horizon_start <= 0:
-        return jnp.int32(time_limit)
-    progress = state.generation / (config.horizon_full * config.generations)
-    grown = config.horizon_start + (time_limit - config.horizon_start) * jnp.minimum(progress, 1.0)
-    return jnp.minimum(grown, time_limit).astype(jnp.int32)
-
-
-def step(state: GAState, config: GAConfig, params: GAParams, task: Task) -> tuple[GAState, dict]:
-    """Evaluates `ask(state)` on `task` and tells: one generation. Returns the new state and per-generation metrics.
-
-    Metrics (scalars): `best`, `mean`, `std` of the raw fitness, `real_steps` and `computed_steps` of the
-    evaluation, and the rates in force (`mutation_rate`, `mutation_sigma`, `immigrant_p`, `frontier_weight`).
-    """
-    k_eval, k_state = jax.random.split(state.key)
-    population = ask(state, config, params)
-    stats = evaluate(k_eval, population, task.env, config.policy, env_params=task.env_params,
-                     episodes=config.episodes, chunk=config.chunk,
-                     horizon=horizon(state, config, task.env.time_limit), common=config.common_episodes,
-                     shaping=task.shaping, mesh=task.mesh, compaction=config.compaction,
-                     skip_done=config.skip_done, refill=config.refill)
-    fitness = selection_ops.finite_or_worst(stats.returns)
-    metrics = dict(
-        best=jnp.max(fitness),
-        mean=jnp.mean(fitness),
-        std=jnp.std(fitness),
-        real_steps=jnp.sum(stats.real_steps),
-        computed_steps=jnp.sum(stats.computed_steps),
-        **rates(state, config, params),
-    )
-    new_state = tell(state.replace(key=k_state), stats.returns, config, params, stats=stats,
-                     obs_scale=task.obs_scale)
-    return new_state, metrics

@@ -15,6 +15,9 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
+from evojax_rl import schema
+from evojax_rl.schema import setting
+
 ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
     "tanh": jnp.tanh,
     "relu": jax.nn.relu,
@@ -42,20 +45,18 @@ class PolicySpec:
     """
 
     obs_size: int
-    hidden: tuple[int, ...]
+    hidden: tuple[int, ...] = setting((16,), "policy.hidden", "hidden layer widths ([]: a linear policy)", low=1,
+                                      required=True)
     action_size: int
     discrete: bool
     action_low: float = -1.0
     action_high: float = 1.0
-    activation: str = "tanh"
+    activation: str = setting("tanh", "policy.activation", "hidden activation", choices=tuple(ACTIVATIONS))
     obs_low: Optional[tuple[float, ...]] = None
     obs_high: Optional[tuple[float, ...]] = None
 
     def __post_init__(self):
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"policy.activation: unknown {self.activation!r}; allowed: {', '.join(ACTIVATIONS)}")
-        if any(int(h) < 1 for h in self.hidden):
-            raise ValueError(f"policy.hidden: {list(self.hidden)} must be positive layer widths")
+        schema.check(self)
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:

@@ -3,19 +3,25 @@
 A run is described by a flat `{dotted key: value}` mapping (`pop`, `mutation.rate`, ...). It is resolved in
 layers, each overriding the one before: the defaults below, the env's tuned preset (`presets/<ENV_ID>.toml`),
 a named preset (`--preset`), a config file (`--config`), `--set key=value` pairs, and explicit CLI flags.
-`build(settings, env)` turns the resolved mapping into `(GAConfig, GAParams, Termination)`.
+`build(settings, env)` turns the resolved mapping into `(GAConfig, GAParams, EvalConfig, Termination)`.
+
+Every key is declared once, as a field of the object it configures (`evojax_rl.schema`); this module only
+reads those declarations.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 from typing import Any, Optional
 
 from envs.core import Env
-from evojax_rl.ga import GAConfig, GAParams, check_params
+from evojax_rl import schema
+from evojax_rl.evaluation import EvalConfig
+from evojax_rl.ga import GAConfig, GAParams
 from evojax_rl.policy import PolicySpec
+from evojax_rl.schema import Setting
+from evojax_rl.trainer import Termination
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -25,75 +31,32 @@ else:  # pragma: no cover
 PRESET_DIR = Path(__file__).parent / "presets"
 
 
-@dataclasses.dataclass(frozen=True)
-class Termination:
-    """When a run stops (whichever comes first).
+# The settings that are not a field of the objects `build` makes (the run's seed; how the policy's inputs are
+# scaled, which `build` turns into the policy's `obs_low` / `obs_high`).
+RUN_SETTINGS = (
+    Setting("seed", 0, "PRNG seed of the run", int),
+    Setting("policy.normalize_obs", True, "scale observations by the env's typical ranges", bool),
+)
 
-    Attributes:
-      generations: generation count.
-      time_budget: wall-clock seconds for the generation loop (0: none).
-      target: stop once the generation's best agent reaches this mean return over `eval_episodes` fresh
-        evaluation episodes (None: no target).
-      stagnation: stop after this many generations without a new best fitness (0: never).
-      eval_episodes: episodes of the target check and of the final champion evaluation.
-      candidates: how many of the generation's fittest agents (by training fitness) are re-evaluated on
-        `eval_episodes` fresh episodes for those checks, beside the best genome so far.
-    """
-
-    generations: int
-    time_budget: float = 0.0
-    target: Optional[float] = None
-    stagnation: int = 0
-    eval_episodes: int = 100
-    candidates: int = 8
+# Each object `build` makes, and its setting fields (`evojax_rl.schema`): one declaration per key.
+_OBJECTS = (PolicySpec, GAConfig, GAParams, EvalConfig, Termination)
 
 
-# key: (default, type, help). The GA's own checks (GAConfig / check_params) validate ranges.
+def _declared() -> dict[str, Setting]:
+    """key -> Setting of every setting; a key declared by two objects (`generations`) must be declared alike."""
+    found = {entry.key: entry for entry in RUN_SETTINGS}
+    for cls in _OBJECTS:
+        for _, entry in schema.settings_of(cls):
+            if found.setdefault(entry.key, entry) != entry:
+                raise AssertionError(f"{entry.key} is declared twice, differently")
+    return found
+
+
+DECLARED = _declared()
+# key: (default, type, help), for listing and parsing; list defaults as lists (TOML's arrays).
 FIELDS: dict[str, tuple[Any, type, str]] = {
-    "seed": (0, int, "PRNG seed of the run"),
-    "pop": (1024, int, "population size"),
-    "generations": (100, int, "generations (also the length the schedules decay over)"),
-    "episodes": (1, int, "evaluation episodes per agent and generation"),
-    "elites": (8, int, "fittest agents carried over unchanged"),
-    "policy.hidden": ([16], list, "hidden layer widths"),
-    "policy.activation": ("tanh", str, "hidden activation"),
-    "policy.init_scale": (1.0, float, "random agents draw genes from U(-s, s)"),
-    "policy.normalize_obs": (True, bool, "scale observations by the env's typical ranges"),
-    "selection.kind": ("tournament", str, "truncation | tournament | roulette"),
-    "selection.size": (64, int, "truncation's breeding pool"),
-    "selection.tournament_size": (4, int, "contestants per tournament"),
-    "crossover.kind": ("uniform", str, "single_point | multi_point | uniform | random"),
-    "crossover.rate": (0.5, float, "probability a parent pair is crossed"),
-    "crossover.points": (2, int, "cuts of multi_point crossover"),
-    "mutation.kind": ("gaussian", str, "gaussian | random_reset | swap | scramble | inversion, or a+b"),
-    "mutation.rate": (0.1, float, "per-gene mutation probability p_m"),
-    "mutation.sigma": (0.1, float, "gaussian mutation step"),
-    "mutation.decay": ("constant", str, "schedule of p_m and sigma"),
-    "mutation.decay_rate": (0.1, float, "decay parameter of that schedule"),
-    "immigrants.p_init": (0.0, float, "random-agent probability at the start"),
-    "immigrants.decay": ("gaussian", str, "constant | linear | exponential | gaussian"),
-    "immigrants.decay_rate": (0.3, float, "decay parameter (gaussian: sigma, exponential: fraction left)"),
-    "sharing.enabled": (False, bool, "fitness sharing on/off"),
-    "sharing.radius": (0.1, float, "niche radius (RMS per-gene distance)"),
-    "sharing.alpha": (1.0, float, "sharing exponent"),
-    "sharing.reference": (0, int, "0: exact niche counts; n: estimate against n sampled agents"),
-    "frontier.enabled": (False, bool, "frontier exploration bonus on/off"),
-    "frontier.weight": (0.0, float, "bonus weight at the start"),
-    "frontier.decay": ("constant", str, "schedule of the bonus weight"),
-    "frontier.decay_rate": (0.1, float, "decay parameter of that schedule"),
-    "horizon.start": (0, int, "0: full episodes; n: episodes cut at n steps at first"),
-    "horizon.full_at": (0.5, float, "fraction of the run after which episodes are full length"),
-    "eval.chunk": (4096, int, "agents evaluated at once per device"),
-    "eval.common_episodes": (True, bool, "all agents of a generation play the same episodes"),
-    "eval.compaction": ([8, 8], list, "shrink factors of the running-lane buffer ([]: off)"),
-    "eval.skip_done": (False, bool, "step only running lanes (one compilation; for expensive env steps)"),
-    "eval.refill": (False, bool, "a lane whose episode ends starts the next queued one (no idle lanes)"),
-    "eval.episodes": (100, int, "episodes of the target check and the final evaluation"),
-    "eval.candidates": (8, int, "fittest agents re-evaluated for those (with the best genome so far)"),
-    "termination.time_budget": (0.0, float, "wall-clock seconds (0: none)"),
-    "termination.target": (None, float, "stop at this evaluated mean return"),
-    "termination.stagnation": (0, int, "stop after this many generations without improvement (0: never)"),
-}
+    key: (list(entry.default) if entry.kind is list else entry.default, entry.kind, entry.help)
+    for key, entry in DECLARED.items()}
 
 
 def defaults() -> dict[str, Any]:
@@ -225,75 +188,32 @@ def resolve(env_id: str, preset: Optional[str] = None, config_file: Optional[Pat
     return settings
 
 
-def build(settings: dict[str, Any], env: Env) -> tuple[GAConfig, GAParams, Termination]:
-    """Validated GA objects for `env`; raises ValueError naming the first bad setting."""
+def _fields(cls, settings: dict[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of `cls(...)` from resolved `settings`, by its fields' setting keys."""
+    return {name: tuple(settings[entry.key]) if entry.kind is list else settings[entry.key]
+            for name, entry in schema.settings_of(cls)}
+
+
+def build(settings: dict[str, Any], env: Env) -> tuple[GAConfig, GAParams, EvalConfig, Termination]:
+    """Validated run objects for `env`; raises ValueError naming the first bad setting."""
     s = settings
+    for key, entry in DECLARED.items():
+        entry.check_value(s[key])
     space = env.action_space
     policy = PolicySpec(
         obs_size=env.obs_size,
-        hidden=tuple(s["policy.hidden"]),
         action_size=space.n if env.discrete else space.dim,
         discrete=env.discrete,
         action_low=0.0 if env.discrete else space.low,
         action_high=0.0 if env.discrete else space.high,
-        activation=s["policy.activation"],
         obs_low=tuple(env.obs_low) if s["policy.normalize_obs"] else None,
         obs_high=tuple(env.obs_high) if s["policy.normalize_obs"] else None,
+        **_fields(PolicySpec, s),
     )
-    config = GAConfig(
-        policy=policy,
-        pop_size=s["pop"],
-        generations=s["generations"],
-        episodes=s["episodes"],
-        elites=s["elites"],
-        selection=s["selection.kind"],
-        selection_size=s["selection.size"],
-        tournament_size=s["selection.tournament_size"],
-        crossover=s["crossover.kind"],
-        crossover_points=s["crossover.points"],
-        mutation=s["mutation.kind"],
-        mutation_decay=s["mutation.decay"],
-        immigrant_decay=s["immigrants.decay"],
-        sharing=s["sharing.enabled"],
-        sharing_reference=s["sharing.reference"],
-        frontier=s["frontier.enabled"],
-        frontier_decay=s["frontier.decay"],
-        horizon_start=s["horizon.start"],
-        horizon_full=s["horizon.full_at"],
-        chunk=s["eval.chunk"],
-        common_episodes=s["eval.common_episodes"],
-        compaction=tuple(s["eval.compaction"]),
-        skip_done=s["eval.skip_done"],
-        refill=s["eval.refill"],
-    )
-    params = GAParams(
-        crossover_rate=s["crossover.rate"],
-        mutation_rate=s["mutation.rate"],
-        mutation_sigma=s["mutation.sigma"],
-        mutation_decay_rate=s["mutation.decay_rate"],
-        init_scale=s["policy.init_scale"],
-        immigrant_p_init=s["immigrants.p_init"],
-        immigrant_decay_rate=s["immigrants.decay_rate"],
-        sharing_radius=s["sharing.radius"],
-        sharing_alpha=s["sharing.alpha"],
-        frontier_weight=s["frontier.weight"],
-        frontier_decay_rate=s["frontier.decay_rate"],
-    )
-    check_params(params)
-    termination = Termination(
-        generations=s["generations"],
-        time_budget=s["termination.time_budget"],
-        target=s["termination.target"],
-        stagnation=s["termination.stagnation"],
-        eval_episodes=s["eval.episodes"],
-        candidates=s["eval.candidates"],
-    )
-    for key in ("termination.time_budget", "termination.stagnation"):
-        if s[key] < 0:
-            raise ValueError(f"{key}: {s[key]!r} is out of range; allowed: >= 0")
-    if s["eval.episodes"] < 1:
-        raise ValueError(f"eval.episodes: {s['eval.episodes']!r} is out of range; allowed: >= 1")
-    if not 1 <= s["eval.candidates"] <= s["pop"]:
-        raise ValueError(f"eval.candidates: {s['eval.candidates']!r} is out of range; allowed: 1 to pop "
-                         f"({s['pop']})")
-    return config, params, termination
+    config = GAConfig(policy=policy, **_fields(GAConfig, s))
+    params = GAParams(**_fields(GAParams, s))
+    termination = Termination(**_fields(Termination, s))
+    if termination.candidates > config.pop_size:
+        raise ValueError(f"eval.candidates: {termination.candidates!r} is not allowed; allowed: <= pop "
+                         f"({config.pop_size})")
+    return config, params, EvalConfig(**_fields(EvalConfig, s)), termination

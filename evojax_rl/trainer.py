@@ -1,4 +1,5 @@
-"""The generation loop: compile once, step generation by generation, stop on the first termination rule.
+"""The training loop: one generation (`generation_step`: ask, evaluate, tell), the stopping rules (`Termination`),
+and `evolve`, which compiles once, steps generation by generation and stops on the first rule that fires.
 
 `evolve` is the library's high-level entry point. It reports each generation to an optional
 `progress_fn(generation, metrics)` (brax-style), so callers log, draw progress bars or checkpoint without the
@@ -18,14 +19,72 @@ import numpy as np
 
 import envs
 from envs.core import Env
-from evojax_rl import compile_cache, ga
-from evojax_rl.ga import GAConfig, GAParams, GAState, Task
-from evojax_rl.operators import elites
+from evojax_rl import compile_cache, ga, schema
+from evojax_rl.evaluation import EvalConfig, Task, evaluate_population, horizon
+from evojax_rl.ga import GAConfig, GAParams, GAState
+from evojax_rl.operators import elites, finite_or_worst
 from evojax_rl.rollout import Shaping, episode_returns
-from evojax_rl.settings import Termination
+from evojax_rl.schema import setting
 from evojax_rl.sharding import default_mesh, replicated, state_shardings
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class Termination:
+    """When a run stops (whichever comes first), and how its champion is picked.
+
+    Attributes:
+      generations: generation count.
+      time_budget: wall-clock seconds for the generation loop (0: none).
+      target: stop once the generation's best agent reaches this mean return over `eval_episodes` fresh
+        evaluation episodes (None: no target).
+      stagnation: stop after this many generations without a new best fitness (0: never).
+      eval_episodes: episodes of the target check and of the final champion evaluation.
+      candidates: how many of the generation's fittest agents (by training fitness) are re-evaluated on
+        `eval_episodes` fresh episodes for those checks, beside the best genome so far.
+    """
+
+    generations: int = setting(100, "generations", "generations (also the length the schedules decay over)", low=1)
+    time_budget: float = setting(0.0, "termination.time_budget", "wall-clock seconds (0: none)", low=0.0)
+    target: Optional[float] = setting(None, "termination.target", "stop at this evaluated mean return", kind=float,
+                                      optional=True)
+    stagnation: int = setting(0, "termination.stagnation",
+                              "stop after this many generations without improvement (0: never)", low=0)
+    eval_episodes: int = setting(100, "eval.episodes", "episodes of the target check and the final evaluation",
+                                 low=1)
+    candidates: int = setting(8, "eval.candidates",
+                              "fittest agents re-evaluated for those (with the best genome so far)", low=1)
+
+    def __post_init__(self):
+        schema.check(self)
+
+
+def generation_step(state: GAState, config: GAConfig, params: GAParams, evaluation: EvalConfig,
+                    task: Task) -> tuple[GAState, dict]:
+    """One generation: evaluates `ga.ask(state)` on `task` and tells the GA. Pure, so it can be jitted, scanned
+    over generations or vmapped over a batch of `GAParams`.
+
+    Metrics (scalars): `best`, `mean`, `std` of the raw fitness, `real_steps` (env steps of running episodes) and
+    `computed_steps` of the evaluation, and the rates in force (`mutation_rate`, `mutation_sigma`, `immigrant_p`,
+    `frontier_weight`).
+    """
+    k_eval, k_state = jax.random.split(state.key)
+    population = ga.ask(state, config, params)
+    step_cap = horizon(evaluation, state.generation, config.generations, task.env.time_limit)
+    stats = evaluate_population(k_eval, population, config.policy, evaluation, task, step_cap)
+    fitness = finite_or_worst(stats.returns)
+    metrics = dict(
+        best=jnp.max(fitness),
+        mean=jnp.mean(fitness),
+        std=jnp.std(fitness),
+        real_steps=jnp.sum(stats.real_steps),
+        computed_steps=jnp.sum(stats.computed_steps),
+        **ga.rates(state, config, params),
+    )
+    new_state = ga.tell(state.replace(key=k_state), stats.returns, config, params, obs_min=stats.obs_min,
+                        obs_max=stats.obs_max, obs_scale=task.obs_scale)
+    return new_state, metrics
 
 
 @dataclasses.dataclass
@@ -58,13 +117,14 @@ class Result:
     compile_cache: str = "off"
 
 
-def make_evaluator(task: Task, config: GAConfig, episodes: int):
+def make_evaluator(task: Task, config: GAConfig, evaluation: EvalConfig, episodes: int):
     """A jitted `(key, genomes [n, D]) -> [n, episodes] returns`, every genome on the same fresh episodes
     (`rollout.episode_returns`), split over the run's devices (`task.mesh`)."""
 
     def run(key, genomes):
         return episode_returns(key, genomes, task.env, config.policy, episodes, env_params=task.env_params,
-                               chunk=config.chunk, skip_done=config.skip_done, refill=config.refill, mesh=task.mesh)
+                               chunk=evaluation.chunk, skip_done=evaluation.skip_done, refill=evaluation.refill,
+                               mesh=task.mesh)
 
     return jax.jit(run)
 
@@ -75,6 +135,7 @@ def evolve(
     params: GAParams,
     termination: Optional[Termination] = None,
     *,
+    evaluation: Optional[EvalConfig] = None,
     seed: int = 0,
     env_params=None,
     shaping: Optional[Shaping] = None,
@@ -83,11 +144,15 @@ def evolve(
 ) -> Result:
     """Evolves a policy for `env` (an `envs.Env` or a Gymnasium id) and returns the champion.
 
+    `evaluation` (default `EvalConfig()`) says how each generation is evaluated; `termination` (default: run
+    `config.generations`) when to stop and how the champion is picked.
+
     `mesh="auto"` shards the population over all local devices when there are several (see `default_mesh`);
     pass None to stay on one device or a `jax.sharding.Mesh` with axis "pop".
     """
     env = envs.make(env) if isinstance(env, str) else env
     termination = termination or Termination(generations=config.generations)
+    evaluation = evaluation or EvalConfig()
     ga.check_params(params)
     mesh = default_mesh(config.pop_size) if mesh == "auto" else mesh
     task = Task(env=env, env_params=env_params, shaping=shaping, mesh=mesh)
@@ -97,7 +162,7 @@ def evolve(
     t0 = time.perf_counter()
 
     def run_step(s, p):
-        return ga.step(s, config, p, task)
+        return generation_step(s, config, p, evaluation, task)
 
     if mesh is None:
         step = jax.jit(run_step)
@@ -106,7 +171,7 @@ def evolve(
         state = jax.device_put(state, shardings)
         step = jax.jit(run_step, in_shardings=(shardings, replicated(params, mesh)),
                        out_shardings=(shardings, replicated(jax.eval_shape(run_step, state, params)[1], mesh)))
-    evaluator = make_evaluator(task, config, termination.eval_episodes)
+    evaluator = make_evaluator(task, config, evaluation, termination.eval_episodes)
     candidates_shape = jax.ShapeDtypeStruct((termination.candidates + 1, config.num_params), jnp.float32)
     with compile_cache.watch() as cache_use:
         step, evaluator = _compile_concurrently(step.lower(state, params),
@@ -129,7 +194,7 @@ def evolve(
         else:
             since_best += 1
         if termination.target is not None and metrics["best"] >= termination.target:
-            score = _best_candidate(evaluator, jax.random.fold_in(key_eval, generation), evaluated, state,
+            score = best_candidate(evaluator, jax.random.fold_in(key_eval, generation), evaluated, state,
                                     termination.candidates)[1]
             if score >= termination.target:
                 stop_reason = "target"
@@ -143,10 +208,10 @@ def evolve(
     run_s = time.perf_counter() - start
 
     final_key = jax.random.fold_in(key_eval, termination.generations)
-    champion, score, std = _best_candidate(evaluator, final_key, evaluated, state, termination.candidates)
+    champion, score, std = best_candidate(evaluator, final_key, evaluated, state, termination.candidates)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
-                  stop_reason=stop_reason, compile_s=compile_s, run_s=run_s, env_steps=ga.total_steps(state.env_steps),
-                  compile_cache=cache_use.status)
+                  stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
+                  env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status)
 
 
 def _compile_concurrently(*lowered):
@@ -161,7 +226,7 @@ def _compile_concurrently(*lowered):
         return list(pool.map(lambda program: program.compile(), lowered))
 
 
-def _best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
+def best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
                     candidates: int) -> tuple[np.ndarray, float, float]:
     """Re-evaluates the last generation's `candidates` fittest agents and the best genome so far on fresh episodes,
     and scores the winner on a second set of fresh episodes.

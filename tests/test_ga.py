@@ -5,18 +5,19 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from evojax_rl import ga
+from evojax_rl import ga, trainer
+from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.policy import PolicySpec
 
 ENV = envs.make("CartPole-v1")
 CONFIG = ga.GAConfig(policy=PolicySpec(4, (8,), 2, True), pop_size=64, generations=10, elites=4,
                      mutation="gaussian", immigrant_decay="gaussian", sharing=True, frontier=True)
 PARAMS = ga.GAParams(immigrant_p_init=0.3, frontier_weight=1.0)
-TASK = ga.Task(ENV)
+TASK = Task(ENV)
 
 
 def _step(state, params=PARAMS):
-    return ga.step(state, CONFIG, params, TASK)
+    return trainer.generation_step(state, CONFIG, params, EvalConfig(), TASK)
 
 
 def test_elites_come_through_bit_identical(key):
@@ -42,7 +43,7 @@ def test_scan_of_ten_generations_equals_a_python_loop(key):
             a, b = jax.random.key_data(a), jax.random.key_data(b)
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     np.testing.assert_array_equal(np.asarray(metrics["best"]), np.asarray(history))
-    assert int(scanned.generation) == 10 and ga.total_steps(scanned.env_steps) > 0
+    assert int(scanned.generation) == 10 and int(jnp.sum(metrics["real_steps"])) > 0
 
 
 def test_vmap_over_params_runs_a_sweep(key):
@@ -55,20 +56,15 @@ def test_vmap_over_params_runs_a_sweep(key):
     assert not np.array_equal(np.asarray(new.population[0]), np.asarray(new.population[2]))
 
 
-def test_env_step_counter_counts_real_steps(key):
-    state = ga.init(key, CONFIG, PARAMS)
-    new, metrics = jax.jit(_step)(state)
-    assert ga.total_steps(new.env_steps) == int(metrics["real_steps"])
-    assert int(metrics["real_steps"]) < int(metrics["computed_steps"])
-    counter = ga.add_steps(jnp.array([0, 2**30 - 5], jnp.int32), jnp.int32(10))
-    assert ga.total_steps(counter) == 2**30 + 5
+def test_real_steps_are_fewer_than_computed_ones(key):
+    """Masked lanes of finished episodes are computed but not counted as env steps."""
+    _, metrics = jax.jit(_step)(ga.init(key, CONFIG, PARAMS))
+    assert 0 < int(metrics["real_steps"]) < int(metrics["computed_steps"])
 
 
 def test_champion_is_scored_on_episodes_that_did_not_pick_it(key):
     """The winner of the champion check is scored on a second set of fresh episodes, not on the ones where it
     had the best mean (that mean is biased upward by the pick)."""
-    from evojax_rl import trainer
-
     state = ga.init(key, CONFIG, PARAMS).replace(fitness=jnp.arange(CONFIG.pop_size, dtype=jnp.float32))
     calls = []
 
@@ -78,7 +74,7 @@ def test_champion_is_scored_on_episodes_that_did_not_pick_it(key):
         rows = np.arange(len(candidates), dtype=np.float32)[:, None]
         return np.broadcast_to(rows if len(calls) == 1 else 100.0 - rows, (len(candidates), 5))
 
-    genome, score, std = trainer._best_candidate(evaluator, jax.random.key(3), state.population, state, 5)
+    genome, score, std = trainer.best_candidate(evaluator, jax.random.key(3), state.population, state, 5)
     assert len(calls) == 2 and not np.array_equal(jax.random.key_data(calls[0]), jax.random.key_data(calls[1]))
     # candidates: the 5 fittest (fitness order) then best_genome; the first call picks the last row
     np.testing.assert_array_equal(genome, np.asarray(state.best_genome))

@@ -22,8 +22,8 @@ def test_preset_loads_validates_and_runs(env_id, preset):
     resolved = settings.resolve(env_id, preset=preset, overrides={"generations": 2, "pop": 20, "elites": 2,
                                                                   "selection.size": 4, "episodes": 1,
                                                                   "termination.target": None})
-    config, params, termination = settings.build(resolved, env)
-    result = trainer.evolve(env, config, params, termination, mesh=None)
+    config, params, evaluation, termination = settings.build(resolved, env)
+    result = trainer.evolve(env, config, params, termination, evaluation=evaluation, mesh=None)
     assert len(result.history) == 2 and result.env_steps > 0
 
 
@@ -32,7 +32,7 @@ def test_preset_loads_validates_and_runs(env_id, preset):
 def test_preset_builds_on_every_env(env_id, preset):
     """Every preset validates on every env, LunarLander's included (running those is `test_lunar_lander_cli`'s:
     a LunarLander compilation takes minutes)."""
-    config, params, termination = settings.build(settings.resolve(env_id, preset=preset), envs.make(env_id))
+    config, params, _, termination = settings.build(settings.resolve(env_id, preset=preset), envs.make(env_id))
     assert config.pop_size > config.elites and termination.generations == config.generations
 
 
@@ -110,15 +110,16 @@ def test_experiment_bad_name_is_one_line(capsys):
 def test_study_runs_split_over_devices_match_one_vmapped_batch():
     """Three runs (padded to four) on the suite's two devices give the series of one plain vmapped batch."""
     from evojax_rl.experiments import runner
-    from evojax_rl.ga import GAConfig, GAParams, Task
+    from evojax_rl.evaluation import EvalConfig, Task
+    from evojax_rl.ga import GAConfig, GAParams
     from evojax_rl.policy import PolicySpec
 
     config = GAConfig(policy=PolicySpec(4, (4,), 2, True), pop_size=8, generations=3, elites=2)
-    run = runner._whole_run(config, Task(envs.make("CartPole-v1")), config.generations)
+    run = runner.whole_run(config, EvalConfig(), Task(envs.make("CartPole-v1")), config.generations)
     keys = jax.random.split(jax.random.key(0), 3)
     params = jax.tree.map(lambda x: jnp.full((3,), x, jnp.float32), GAParams())
     params = params.replace(mutation_rate=jnp.array([0.05, 0.1, 0.4]))
-    sharded = runner._run_batch(run, keys, params)
+    sharded = runner.run_batch(run, keys, params)
     plain = jax.device_get(jax.jit(jax.vmap(run))(keys, params))
     assert jax.device_count() == 2 and sharded["mean"].shape == (3, 3)
     for name in ("best", "mean", "variance"):

@@ -17,18 +17,20 @@ from jax.sharding import PartitionSpec
 
 import envs
 from evojax_rl import ga, settings
+from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.experiments.studies import Study
+from evojax_rl.trainer import generation_step
 from evojax_rl.sharding import POP_AXIS, default_mesh, pad_rows
 
 
-def _whole_run(config: ga.GAConfig, task: ga.Task, generations: int):
+def whole_run(config: ga.GAConfig, evaluation: EvalConfig, task: Task, generations: int):
     """`(key, params) -> per-generation series` for one run, with no Python in the loop."""
 
     def run(key, params):
         state = ga.init(key, config, params)
 
         def body(state, _):
-            state, metrics = ga.step(state, config, params, task)
+            state, metrics = generation_step(state, config, params, evaluation, task)
             return state, dict(best=metrics["best"], mean=metrics["mean"], variance=metrics["std"] ** 2,
                                frontier_low=state.frontier_low, frontier_high=state.frontier_high)
 
@@ -37,7 +39,7 @@ def _whole_run(config: ga.GAConfig, task: ga.Task, generations: int):
     return run
 
 
-def _run_batch(run, keys: jax.Array, params: ga.GAParams) -> dict:
+def run_batch(run, keys: jax.Array, params: ga.GAParams) -> dict:
     """`jax.vmap(run)` over the batch of runs (`keys [n]`, `params` leaves `[n]`), the runs split over the local
     devices: each device runs its share as its own vmapped program (`jax.shard_map`), so a study on a 2-core CPU
     uses both cores. The batch is padded to a multiple of the device count by repeating its last run."""
@@ -63,20 +65,20 @@ def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides:
     built = []
     for label, variant in study.variants.items():
         resolved = settings.resolve(env_id, preset="paper", overrides={**study.base, **variant, **(overrides or {})})
-        config, params, _ = settings.build(resolved, env)
-        built.append((label, config, params, resolved["seed"]))
-    groups: dict[ga.GAConfig, list[int]] = {}
-    for i, (_, config, _, _) in enumerate(built):
-        groups.setdefault(config, []).append(i)
+        config, params, evaluation, _ = settings.build(resolved, env)
+        built.append((label, (config, evaluation), params, resolved["seed"]))
+    groups: dict[tuple[ga.GAConfig, EvalConfig], list[int]] = {}
+    for i, (_, static, _, _) in enumerate(built):
+        groups.setdefault(static, []).append(i)
 
-    task = ga.Task(env)
+    task = Task(env)
     results: list[Optional[dict]] = [None] * len(built)
     start = time.perf_counter()
-    for config, members in groups.items():
+    for (config, evaluation), members in groups.items():
         params = jax.tree.map(lambda *xs: jnp.repeat(jnp.asarray(xs, jnp.float32), seeds),
                               *[built[i][2] for i in members])
         keys = jnp.tile(jax.random.split(jax.random.key(built[members[0]][3]), seeds), (len(members),))
-        out = _run_batch(_whole_run(config, task, config.generations), keys, params)
+        out = run_batch(whole_run(config, evaluation, task, config.generations), keys, params)
         for j, i in enumerate(members):
             results[i] = {k: np.asarray(v[j * seeds:(j + 1) * seeds]) for k, v in out.items()}
     series = {k: np.stack([r[k] for r in results]) for k in results[0]}
