@@ -22,13 +22,13 @@ _LAZY = {
     "tell": ("evojax_rl.ga", "tell"),
     "EvalConfig": ("evojax_rl.evaluation", "EvalConfig"),
     "Task": ("evojax_rl.evaluation", "Task"),
-    "generation_step": ("evojax_rl.trainer", "generation_step"),
+    "generation_step": ("evojax_rl.generation", "generation_step"),
     "Termination": ("evojax_rl.trainer", "Termination"),
     "PolicySpec": ("evojax_rl.policy", "PolicySpec"),
     "evaluate": ("evojax_rl.rollout", "evaluate"),
 }
-_SUBMODULES = ("deploy", "evaluation", "fitness", "ga", "operators", "policy", "rollout", "run_dir", "schedules",
-               "schema", "settings", "trainer")
+_SUBMODULES = ("deploy", "episode_queue", "evaluation", "fitness", "ga", "generation", "lanes", "operators",
+               "policy", "programs", "rollout", "run_dir", "schedules", "schema", "settings", "trainer")
 
 __all__ = [*_LAZY, *_SUBMODULES]
 

@@ -18,8 +18,9 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import Mesh, PartitionSpec
 
-from envs import sparse
 from envs.core import Env
+from evojax_rl import episode_queue
+from evojax_rl.lanes import episode_keys, lane_step, record, step_key
 from evojax_rl.policy import PolicySpec, apply, unflatten
 from evojax_rl.sharding import POP_AXIS, pad_rows
 
@@ -51,57 +52,12 @@ class RolloutStats:
     computed_steps: jax.Array
 
 
-def _episode_keys(key: jax.Array, agents: int, episodes: int, common: bool) -> jax.Array:
-    """`[agents, episodes]` reset keys; with `common`, every agent plays the same episodes."""
-    if common:
-        return jnp.broadcast_to(jax.random.split(key, episodes)[None], (agents, episodes))
-    return jax.random.split(key, agents * episodes).reshape(agents, episodes)
-
-
-def _lane_step(env: Env, skip_done: bool):
-    """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
-
-    One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
-    whole buffer. With `skip_done`, a finished lane keeps its observation and state and costs nothing: running
-    lanes are stepped in buffers of a quarter of the lanes (`envs.sparse.branch`).
-    """
-
-    def live(ops):
-        key, state, action, _, params = ops
-        return env.step(key, state, action, params)
-
-    def frozen(ops):
-        _, state, _, obs, _ = ops
-        # The env interface's scalar reward and flags (`envs.core`): no trace of the step just for their shapes.
-        return obs, state, jnp.float32(0.0), jnp.bool_(True), jnp.bool_(False)
-
-    def one(key, state, action, obs, done, params):
-        ops = (key, state, action, obs, params)
-        return sparse.branch(~done, live, frozen, ops, width=0.25) if skip_done else live(ops)
-
-    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
-
-
-def _step_key(k_step: jax.Array, t, lane) -> jax.Array:
-    """The env key of lane id `lane` at episode time `t`: it depends on nothing else, so compaction and refilling
-    do not change any episode."""
-    return jax.random.fold_in(jax.random.fold_in(k_step, t), lane)
-
-
-def _record(c, running, reward, obs) -> dict:
-    """The episode sums of carry `c` (`ret`, `length`, `lo`, `hi`) after one step, counted where `running`."""
-    seen = running[..., None]
-    return dict(ret=c["ret"] + jnp.where(running, reward, 0.0), length=c["length"] + running.astype(jnp.int32),
-                lo=jnp.where(seen, jnp.minimum(c["lo"], obs), c["lo"]),
-                hi=jnp.where(seen, jnp.maximum(c["hi"], obs), c["hi"]))
-
-
 def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k_step, shaping, stop_at,
                 skip_done: bool):
     """Steps the lanes of carry `c` (arrays `[P, B, ...]`: agent `p`'s layers drive its `B` lanes) until the
     horizon, or until at most `stop_at` lanes are still running."""
-    step = _lane_step(env, skip_done)
-    step_key = jax.vmap(jax.vmap(_step_key, in_axes=(None, None, 0)), in_axes=(None, None, 0))
+    step = lane_step(env, skip_done)
+    keys_of = jax.vmap(jax.vmap(step_key, in_axes=(None, None, 0)), in_axes=(None, None, 0))
     lanes = c["done"].size
     grid = c["done"].shape
     flat = lambda tree: jax.tree.map(lambda x: x.reshape(lanes, *x.shape[len(grid):]), tree)  # noqa: E731
@@ -112,7 +68,7 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
 
     def body(c):
         action = apply(spec, layers, c["obs"])
-        keys = step_key(k_step, c["t"], c["lane"])
+        keys = keys_of(k_step, c["t"], c["lane"])
         out = step(*flat((keys, c["state"], action, c["obs"], c["done"])), env_params)
         obs, state, reward, terminated, truncated = unflat(out)
         if shaping is not None:
@@ -125,7 +81,7 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
             obs=obs,
             state=state,
             done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
-            **_record(c, alive, reward, obs),
+            **record(c, alive, reward, obs),
         )
 
     return jax.lax.while_loop(cond, body, c)
@@ -168,7 +124,7 @@ def _rollout_chunk(key, genomes, *, env: Env, env_params, episodes: int, common:
     of lengths and extremes over episodes, and the steps computed."""
     agents = genomes.shape[0]
     k_reset, k_step = jax.random.split(key)
-    reset_keys = _episode_keys(k_reset, agents, episodes, common)
+    reset_keys = episode_keys(k_reset, agents, episodes, common)
     obs, state = jax.vmap(jax.vmap(env.reset, in_axes=(0, None)), in_axes=(0, None))(reset_keys, env_params)
     shape = (agents, episodes)
     carry = dict(t=jnp.int32(0), computed=jnp.int32(0), obs=obs, state=state, done=jnp.zeros(shape, bool),
@@ -180,103 +136,33 @@ def _rollout_chunk(key, genomes, *, env: Env, env_params, episodes: int, common:
     return sums, c["computed"]
 
 
-def _run_refilling(keys, genomes, *, env: Env, env_params, spec: PolicySpec, episodes: int, chunk: int, horizon,
-                   common: bool, shaping, skip_done: bool):
-    """Runs the `n * episodes` episodes of `genomes [n, D]` as a queue over `chunk * episodes` lanes: a lane whose
-    episode ends starts the next queued episode in the same step, so lanes stay busy until the queue is empty.
-
-    Each episode gets the reset key, step keys and lane id it has in the chunked schedule (`keys [chunks]`: the
-    chunks' keys), so the results are the same. Returns (returns `[n, episodes]`, length sums `[n]`, extremes
-    `[n, O]` x 2, steps computed `[1]`).
-    """
-    n = genomes.shape[0]
-    items, per_chunk = n * episodes, chunk * episodes
-    k_reset, k_step = jax.vmap(jax.random.split, out_axes=1)(keys)
-
-    def per_item(k):  # [chunks, chunk, episodes, ...] -> queue order
-        return k.reshape(-1, *k_step.shape[1:])[:items]
-
-    reset_keys = per_item(jax.vmap(lambda k: _episode_keys(k, chunk, episodes, common))(k_reset))
-    step_keys = per_item(jnp.broadcast_to(k_step[:, None, None], (*k_step.shape[:1], chunk, episodes,
-                                                                  *k_step.shape[1:])))
-    lane_ids = jnp.arange(items) % per_chunk
-    width = min(per_chunk, items)
-    step = _lane_step(env, skip_done)
-
-    # Every episode's reset, computed up front in one batch (a reset costs more than half a LunarLander step;
-    # per step only the few lanes that start an episode gather theirs).
-    starts = jax.vmap(env.reset, in_axes=(0, None))(reset_keys, env_params)
-
-    def start(item):
-        """Reset observations, states and genomes `[width, ...]` for queue positions `item` (idle past the end)."""
-        safe = jnp.minimum(item, items - 1)
-        obs, state = jax.tree.map(lambda x: x[safe], starts)
-        return obs, state, genomes[safe // episodes]
-
-    def body(c):
-        active = c["item"] < items
-        safe = jnp.minimum(c["item"], items - 1)
-        action = apply(spec, unflatten(spec, c["genome"]), c["obs"][:, None])[:, 0]
-        key = jax.vmap(_step_key)(step_keys[safe], c["t"], lane_ids[safe])
-        obs, state, reward, terminated, truncated = step(key, c["state"], action, c["obs"], ~active, env_params)
-        if shaping is not None:
-            reward = shaping(c["obs"], action, reward, obs)
-        sums = _record(c, active, reward, obs)
-        ended = active & (terminated | truncated | (c["t"] + 1 >= horizon))
-        slot = jnp.where(ended, c["item"], items)  # lanes still running write out of bounds: dropped
-        results = {k: c["results"][k].at[slot].set(v, mode="drop") for k, v in sums.items()}
-        item = jnp.where(ended, c["next"] + jnp.cumsum(ended) - 1, c["item"])
-        fresh = lambda new, old: jnp.where(ended.reshape(-1, *[1] * (old.ndim - 1)), new, old)  # noqa: E731
-        obs, state, genome = jax.tree.map(fresh, start(item), (obs, state, c["genome"]))
-        return dict(
-            next=c["next"] + jnp.sum(ended, dtype=jnp.int32),
-            computed=c["computed"] + (jnp.sum(active, dtype=jnp.int32) if skip_done else width),
-            item=item, t=jnp.where(ended, 0, c["t"] + 1),
-            obs=obs, state=state, genome=genome,
-            ret=jnp.where(ended, 0.0, sums["ret"]), length=jnp.where(ended, 0, sums["length"]),
-            lo=fresh(obs, sums["lo"]), hi=fresh(obs, sums["hi"]), results=results,
-        )
-
-    item = jnp.arange(width, dtype=jnp.int32)
-    obs, state, genome = start(item)
-    zeros = jnp.zeros((items,), jnp.float32)
-    carry = dict(next=jnp.int32(width), computed=jnp.int32(0), item=item, t=jnp.zeros((width,), jnp.int32),
-                 obs=obs, state=state, genome=genome, ret=jnp.zeros((width,), jnp.float32),
-                 length=jnp.zeros((width,), jnp.int32), lo=obs, hi=obs,
-                 results=dict(ret=zeros, length=zeros.astype(jnp.int32), lo=jnp.zeros((items, obs.shape[-1])),
-                              hi=jnp.zeros((items, obs.shape[-1]))))
-    c = jax.lax.while_loop(lambda c: jnp.any(c["item"] < items), body, carry)
-    per_agent = {k: v.reshape(n, episodes, *v.shape[1:]) for k, v in c["results"].items()}
-    return (per_agent["ret"], jnp.sum(per_agent["length"], 1), jnp.min(per_agent["lo"], 1),
-            jnp.max(per_agent["hi"], 1)), c["computed"][None]
-
-
 def _evaluate_local(key, population, *, chunk: int, episodes: int, refill: bool, **kwargs):
     """Evaluates `population [n, D]` on one device, chunk after chunk or as one queue (`refill`); returns
     `RolloutStats`."""
     n, dim = population.shape
-    chunk = min(chunk, n)
-    padded = -(-n // chunk) * chunk
-    keys = jax.random.split(key, padded // chunk)
-    if kwargs["common"]:
-        keys = jnp.broadcast_to(key, keys.shape)  # the same episodes in every chunk
     if refill:
         kwargs.pop("compaction")
-        (ret, length, lo, hi), computed = _run_refilling(keys, population, episodes=episodes, chunk=chunk, **kwargs)
+        queue, lanes = episode_queue.population_queue(key, n, episodes, chunk, kwargs.pop("common"))
+        sums, computed = episode_queue.run(queue, population, lanes=lanes, **kwargs)
+        ret, length, lo, hi = episode_queue.per_agent(sums, n, episodes)
     else:
+        chunk = min(chunk, n)
+        padded = -(-n // chunk) * chunk
+        keys = jax.random.split(key, padded // chunk)
+        if kwargs["common"]:
+            keys = jnp.broadcast_to(key, keys.shape)  # the same episodes in every chunk
         chunks = jnp.pad(population, ((0, padded - n), (0, 0))).reshape(padded // chunk, chunk, dim)
         run = functools.partial(_rollout_chunk, episodes=episodes, **kwargs)
         sums, computed = jax.lax.map(lambda a: run(a[0], a[1]), (keys, chunks))
         ret, length, lo, hi = (x.reshape(padded, *x.shape[2:])[:n] for x in sums)
-    return RolloutStats(
-        returns=jnp.mean(ret, 1),
-        episode_returns=ret,
-        lengths=length.astype(jnp.float32) / episodes,
-        obs_min=lo,
-        obs_max=hi,
-        real_steps=length,
-        computed_steps=computed.astype(jnp.int32),
-    )
+    return rollout_stats(ret, length, lo, hi, computed, episodes)
+
+
+def rollout_stats(ret, length, lo, hi, computed, episodes: int) -> RolloutStats:
+    """`RolloutStats` from per-episode returns `[n, episodes]`, per-agent length sums `[n]`, observation extremes
+    `[n, O]` x 2 and the steps computed (any shape)."""
+    return RolloutStats(returns=jnp.mean(ret, 1), episode_returns=ret, lengths=length.astype(jnp.float32) / episodes,
+                        obs_min=lo, obs_max=hi, real_steps=length, computed_steps=computed.astype(jnp.int32))
 
 
 def evaluate(
@@ -309,10 +195,10 @@ def evaluate(
       mesh: a 1-D `jax.sharding.Mesh` with axis `"pop"`; `pop` must divide by its size.
       compaction: shrink factors of the running-lane buffer (see `_run_compacting`); () turns compaction off.
         It changes no result, only how many masked steps are computed.
-      skip_done: step only the running lanes, every step (`_lane_step`): for envs whose step is expensive, where
+      skip_done: step only the running lanes, every step (`lanes.lane_step`): for envs whose step is expensive, where
         it costs one trace of the step rather than one per compaction level. It changes no result;
         `computed_steps` then counts running lanes only (the buffers' padding lanes are not counted).
-      refill: run each device's episodes as a queue over `chunk * episodes` lanes (`_run_refilling`): a lane
+      refill: run each device's episodes as a queue over `chunk * episodes` lanes (`evojax_rl.episode_queue`): a lane
         whose episode ends starts the next one, so no lane idles until the queue runs dry and the slowest
         episode of a chunk no longer holds up the rest. It changes no result; `compaction` is then unused and
         `computed_steps` has one entry per device.

@@ -8,7 +8,6 @@ loop printing anything itself. Compile time and run time are measured separately
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import time
 from typing import Any, Callable, Optional, Union
@@ -19,13 +18,13 @@ import numpy as np
 
 import envs
 from envs.core import Env
-from evojax_rl import compile_cache, ga, schema
-from evojax_rl.evaluation import EvalConfig, Task, evaluate_population, horizon
+from evojax_rl import compile_cache, ga, programs, schema
+from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.ga import GAConfig, GAParams, GAState
-from evojax_rl.operators import elites, finite_or_worst
-from evojax_rl.rollout import Shaping, episode_returns
+from evojax_rl.operators import elites
+from evojax_rl.rollout import Shaping
 from evojax_rl.schema import setting
-from evojax_rl.sharding import default_mesh, replicated, state_shardings
+from evojax_rl.sharding import default_mesh
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
 
@@ -60,33 +59,6 @@ class Termination:
         schema.check(self)
 
 
-def generation_step(state: GAState, config: GAConfig, params: GAParams, evaluation: EvalConfig,
-                    task: Task) -> tuple[GAState, dict]:
-    """One generation: evaluates `ga.ask(state)` on `task` and tells the GA. Pure, so it can be jitted, scanned
-    over generations or vmapped over a batch of `GAParams`.
-
-    Metrics (scalars): `best`, `mean`, `std` of the raw fitness, `real_steps` (env steps of running episodes) and
-    `computed_steps` of the evaluation, and the rates in force (`mutation_rate`, `mutation_sigma`, `immigrant_p`,
-    `frontier_weight`).
-    """
-    k_eval, k_state = jax.random.split(state.key)
-    population = ga.ask(state, config, params)
-    step_cap = horizon(evaluation, state.generation, config.generations, task.env.time_limit)
-    stats = evaluate_population(k_eval, population, config.policy, evaluation, task, step_cap)
-    fitness = finite_or_worst(stats.returns)
-    metrics = dict(
-        best=jnp.max(fitness),
-        mean=jnp.mean(fitness),
-        std=jnp.std(fitness),
-        real_steps=jnp.sum(stats.real_steps),
-        computed_steps=jnp.sum(stats.computed_steps),
-        **ga.rates(state, config, params),
-    )
-    new_state = ga.tell(state.replace(key=k_state), stats.returns, config, params, obs_min=stats.obs_min,
-                        obs_max=stats.obs_max, obs_scale=task.obs_scale)
-    return new_state, metrics
-
-
 @dataclasses.dataclass
 class Result:
     """What `evolve` returns.
@@ -117,18 +89,6 @@ class Result:
     compile_cache: str = "off"
 
 
-def make_evaluator(task: Task, config: GAConfig, evaluation: EvalConfig, episodes: int):
-    """A jitted `(key, genomes [n, D]) -> [n, episodes] returns`, every genome on the same fresh episodes
-    (`rollout.episode_returns`), split over the run's devices (`task.mesh`)."""
-
-    def run(key, genomes):
-        return episode_returns(key, genomes, task.env, config.policy, episodes, env_params=task.env_params,
-                               chunk=evaluation.chunk, skip_done=evaluation.skip_done, refill=evaluation.refill,
-                               mesh=task.mesh)
-
-    return jax.jit(run)
-
-
 def evolve(
     env: Union[str, Env],
     config: GAConfig,
@@ -141,6 +101,7 @@ def evolve(
     shaping: Optional[Shaping] = None,
     progress_fn: Optional[ProgressFn] = None,
     mesh="auto",
+    layout: Optional[str] = None,
 ) -> Result:
     """Evolves a policy for `env` (an `envs.Env` or a Gymnasium id) and returns the champion.
 
@@ -148,7 +109,8 @@ def evolve(
     `config.generations`) when to stop and how the champion is picked.
 
     `mesh="auto"` shards the population over all local devices when there are several (see `default_mesh`);
-    pass None to stay on one device or a `jax.sharding.Mesh` with axis "pop".
+    pass None to stay on one device or a `jax.sharding.Mesh` with axis "pop". `layout` picks the compiled
+    programs (`evojax_rl.programs`: "queued" or "fused"; default: queued when `evaluation.refill`).
     """
     env = envs.make(env) if isinstance(env, str) else env
     termination = termination or Termination(generations=config.generations)
@@ -160,22 +122,11 @@ def evolve(
     state = ga.init(key_run, config, params)
 
     t0 = time.perf_counter()
-
-    def run_step(s, p):
-        return generation_step(s, config, p, evaluation, task)
-
-    if mesh is None:
-        step = jax.jit(run_step)
-    else:
-        shardings = state_shardings(state, config.pop_size, mesh)
-        state = jax.device_put(state, shardings)
-        step = jax.jit(run_step, in_shardings=(shardings, replicated(params, mesh)),
-                       out_shardings=(shardings, replicated(jax.eval_shape(run_step, state, params)[1], mesh)))
-    evaluator = make_evaluator(task, config, evaluation, termination.eval_episodes)
-    candidates_shape = jax.ShapeDtypeStruct((termination.candidates + 1, config.num_params), jnp.float32)
+    run = programs.for_run(config, params, evaluation, task, state, termination.candidates,
+                           termination.eval_episodes, layout)
+    state = run.state
     with compile_cache.watch() as cache_use:
-        step, evaluator = _compile_concurrently(step.lower(state, params),
-                                                evaluator.lower(key_eval, candidates_shape))
+        run.compile()
     compile_s = time.perf_counter() - t0
 
     history: list[dict[str, float]] = []
@@ -183,7 +134,7 @@ def evolve(
     start = time.perf_counter()
     for generation in range(termination.generations):
         evaluated = state.population
-        state, metrics = step(state, params)
+        state, metrics = run.step(state, params)
         metrics = {k: float(v) for k, v in metrics.items()}
         metrics["generation"] = generation
         history.append(metrics)
@@ -194,7 +145,7 @@ def evolve(
         else:
             since_best += 1
         if termination.target is not None and metrics["best"] >= termination.target:
-            score = best_candidate(evaluator, jax.random.fold_in(key_eval, generation), evaluated, state,
+            score = best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
                                     termination.candidates)[1]
             if score >= termination.target:
                 stop_reason = "target"
@@ -208,26 +159,14 @@ def evolve(
     run_s = time.perf_counter() - start
 
     final_key = jax.random.fold_in(key_eval, termination.generations)
-    champion, score, std = best_candidate(evaluator, final_key, evaluated, state, termination.candidates)
+    champion, score, std = best_candidate(run.returns, final_key, evaluated, state, termination.candidates)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
                   env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status)
 
 
-def _compile_concurrently(*lowered):
-    """Compiles the lowered programs at the same time, one thread each.
-
-    XLA releases the GIL while it compiles, so the generation step and the champion evaluator (each holding its own
-    copy of the env step) compile side by side on a multi-core host. Measured on 2 cores: MountainCar's two
-    programs 1.07-1.33x faster than one after the other; LunarLander's took 99-124 s in the 2026-12-14 runs
-    against 145-153 s sequentially in earlier runs of the same shapes.
-    """
-    with concurrent.futures.ThreadPoolExecutor(max_workers=len(lowered)) as pool:
-        return list(pool.map(lambda program: program.compile(), lowered))
-
-
 def best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
-                    candidates: int) -> tuple[np.ndarray, float, float]:
+                   candidates: int) -> tuple[np.ndarray, float, float]:
     """Re-evaluates the last generation's `candidates` fittest agents and the best genome so far on fresh episodes,
     and scores the winner on a second set of fresh episodes.
 

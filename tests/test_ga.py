@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from evojax_rl import ga, trainer
+from evojax_rl import ga, generation, trainer
 from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.policy import PolicySpec
 
@@ -17,7 +17,7 @@ TASK = Task(ENV)
 
 
 def _step(state, params=PARAMS):
-    return trainer.generation_step(state, CONFIG, params, EvalConfig(), TASK)
+    return generation.generation_step(state, CONFIG, params, EvalConfig(), TASK)
 
 
 def test_elites_come_through_bit_identical(key):

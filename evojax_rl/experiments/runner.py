@@ -19,7 +19,7 @@ import envs
 from evojax_rl import ga, settings
 from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.experiments.studies import Study
-from evojax_rl.trainer import generation_step
+from evojax_rl.generation import generation_step
 from evojax_rl.sharding import POP_AXIS, default_mesh, pad_rows
 
 

@@ -1,0 +1,57 @@
+"""Lanes: the unit both evaluation schedules step (`evojax_rl.rollout`'s chunks, `evojax_rl.episode_queue`'s
+queue). A lane is one running episode; a batch of lanes steps in lockstep through one vmapped env step.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from envs import sparse
+from envs.core import Env
+
+
+def lane_step(env: Env, skip_done: bool):
+    """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
+
+    One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
+    whole buffer. With `skip_done`, a finished lane keeps its observation and state and costs nothing: running
+    lanes are stepped in buffers of a quarter of the lanes (`envs.sparse.branch`).
+    """
+
+    def live(ops):
+        key, state, action, _, params = ops
+        return env.step(key, state, action, params)
+
+    def frozen(ops):
+        _, state, _, obs, _ = ops
+        # The env interface's scalar reward and flags (`envs.core`): no trace of the step just for their shapes.
+        return obs, state, jnp.float32(0.0), jnp.bool_(True), jnp.bool_(False)
+
+    def one(key, state, action, obs, done, params):
+        ops = (key, state, action, obs, params)
+        return sparse.branch(~done, live, frozen, ops, width=0.25) if skip_done else live(ops)
+
+    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
+
+
+def step_key(k_step: jax.Array, t, lane) -> jax.Array:
+    """The env key of lane id `lane` at episode time `t`: it depends on nothing else, so compaction and refilling
+    do not change any episode."""
+    return jax.random.fold_in(jax.random.fold_in(k_step, t), lane)
+
+
+def record(sums: dict, running, reward, obs) -> dict:
+    """The episode sums `sums` (`ret`, `length`, `lo`, `hi`) after one step, counted where `running`."""
+    seen = running[..., None]
+    return dict(ret=sums["ret"] + jnp.where(running, reward, 0.0),
+                length=sums["length"] + running.astype(jnp.int32),
+                lo=jnp.where(seen, jnp.minimum(sums["lo"], obs), sums["lo"]),
+                hi=jnp.where(seen, jnp.maximum(sums["hi"], obs), sums["hi"]))
+
+
+def episode_keys(key: jax.Array, agents: int, episodes: int, common: bool) -> jax.Array:
+    """`[agents, episodes]` reset keys; with `common`, every agent plays the same episodes."""
+    if common:
+        return jnp.broadcast_to(jax.random.split(key, episodes)[None], (agents, episodes))
+    return jax.random.split(key, agents * episodes).reshape(agents, episodes)

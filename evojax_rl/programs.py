@@ -1,0 +1,190 @@
+"""The compiled programs of a run: one generation, and the returns of champion candidates on fresh episodes.
+
+Two layouts, with the same results:
+
+* `Fused`: a generation is one program (evaluation and `tell`), and the champion check its own evaluation program;
+  two copies of the env step, compiled side by side.
+* `Queued` (with `eval.refill`): the generation's evaluation is a queue program (`evojax_rl.episode_queue`) that
+  the champion check reuses, feeding it the candidates' episodes a generation's worth at a time, so the env step
+  is traced and compiled once. For LunarLander, whose step dominates compilation, that halves it.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
+
+from evojax_rl import episode_queue
+from evojax_rl.evaluation import EvalConfig, Task, horizon
+from evojax_rl.ga import GAConfig, GAParams, GAState
+from evojax_rl.generation import finish, generation_step, split_key
+from evojax_rl.rollout import episode_returns, rollout_stats
+from evojax_rl.sharding import POP_AXIS, pad_rows, replicated, state_shardings
+
+
+def compile_concurrently(*lowered):
+    """Compiles the lowered programs at the same time, one thread each.
+
+    XLA releases the GIL while it compiles, so programs that each hold a copy of the env step compile side by side
+    on a multi-core host. Measured on 2 cores: MountainCar's two programs 1.07-1.33x faster than one after the
+    other; LunarLander's took 99-124 s in the 2026-12-14 runs against 145-153 s sequentially in earlier runs of
+    the same shapes.
+    """
+    with concurrent.futures.ThreadPoolExecutor(max_workers=len(lowered)) as pool:
+        return list(pool.map(lambda program: program.compile(), lowered))
+
+
+class Fused:
+    """A generation as one program; the champion candidates' evaluation as another."""
+
+    def __init__(self, config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,
+                 candidates: int, episodes: int):
+        def run_step(s, p):
+            return generation_step(s, config, p, evaluation, task)
+
+        def run_returns(key, genomes):
+            return episode_returns(key, genomes, task.env, config.policy, episodes, env_params=task.env_params,
+                                   chunk=evaluation.chunk, skip_done=evaluation.skip_done, refill=evaluation.refill,
+                                   mesh=task.mesh)
+
+        if task.mesh is None:
+            step = jax.jit(run_step)
+        else:
+            shardings = state_shardings(state, config.pop_size, task.mesh)
+            state = jax.device_put(state, shardings)
+            metrics = jax.eval_shape(run_step, state, params)[1]
+            step = jax.jit(run_step, in_shardings=(shardings, replicated(params, task.mesh)),
+                           out_shardings=(shardings, replicated(metrics, task.mesh)))
+        self.state = state
+        shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
+        self._lowered = (step.lower(state, params), jax.jit(run_returns).lower(jax.random.key(0), shape))
+
+    def compile(self) -> None:
+        self._step, self._returns = compile_concurrently(*self._lowered)
+
+    def step(self, state: GAState, params: GAParams) -> tuple[GAState, dict]:
+        return self._step(state, params)
+
+    def returns(self, key: jax.Array, genomes: np.ndarray) -> np.ndarray:
+        """`[n, episodes]` returns of `genomes [candidates + 1, D]`, every genome on the same fresh episodes."""
+        return np.asarray(self._returns(key, genomes))
+
+
+class Queued:
+    """A generation as three programs (the queue of its episodes, their evaluation, `tell`), the middle one also
+    evaluating the champion candidates."""
+
+    def __init__(self, config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,
+                 candidates: int, episodes: int):
+        self.devices = 1 if task.mesh is None else task.mesh.size
+        self.config, self.evaluation, self.task, self.episodes = config, evaluation, task, episodes
+        local = config.pop_size // self.devices
+        if -(-(candidates + 1) // self.devices) > local:
+            raise ValueError(f"eval.candidates: {candidates} is not allowed; allowed: < pop ({config.pop_size})")
+        lanes = min(evaluation.chunk, local) * evaluation.episodes
+        env_params = task.env.default_params if task.env_params is None else task.env_params
+        self.capacity = local * evaluation.episodes  # items per device and call
+
+        def prepare(s):
+            k_eval, s = split_key(s)
+            queue, _ = episode_queue.population_queue(k_eval, config.pop_size, evaluation.episodes,
+                                                      evaluation.chunk, evaluation.common_episodes, self.devices)
+            return s, queue, horizon(evaluation, s.generation, config.generations, task.env.time_limit)
+
+        def evaluate(queue, genomes, step_cap):
+            return episode_queue.run_sharded(queue, genomes, mesh=task.mesh, env=task.env,
+                                             env_params=env_params, spec=config.policy, lanes=lanes,
+                                             horizon=step_cap, shaping=task.shaping, skip_done=evaluation.skip_done)
+
+        def tell(s, sums, computed, p):
+            stats = rollout_stats(*episode_queue.per_agent(sums, config.pop_size, evaluation.episodes), computed,
+                                  evaluation.episodes)
+            return finish(s, stats, config, p, task)
+
+        _, queue, step_cap = jax.eval_shape(prepare, state)
+        sums, computed = jax.eval_shape(evaluate, queue, state.population, step_cap)
+        metrics = jax.eval_shape(tell, state, sums, computed, params)[1]
+        if task.mesh is None:
+            self.split = None
+            programs = [jax.jit(f) for f in (prepare, evaluate, tell)]
+        else:
+            self.split = NamedSharding(task.mesh, PartitionSpec(POP_AXIS))
+            every = NamedSharding(task.mesh, PartitionSpec())
+            on_state = state_shardings(state, config.pop_size, task.mesh)
+            state = jax.device_put(state, on_state)
+            split = lambda tree: jax.tree.map(lambda _: self.split, tree)  # noqa: E731
+            programs = [
+                jax.jit(prepare, in_shardings=(on_state,), out_shardings=(on_state, split(queue), every)),
+                jax.jit(evaluate, in_shardings=(split(queue), self.split, every),
+                        out_shardings=(split(sums), self.split)),
+                jax.jit(tell, in_shardings=(on_state, split(sums), self.split, replicated(params, task.mesh)),
+                        out_shardings=(on_state, replicated(metrics, task.mesh))),
+            ]
+        self.state = state
+        candidates_shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
+        self._lowered = (programs[0].lower(state), programs[1].lower(queue, state.population, step_cap),
+                         programs[2].lower(state, sums, computed, params),
+                         jax.jit(self._champion_inputs).lower(jax.random.key(0), candidates_shape))
+
+    def _champion_inputs(self, key, genomes):
+        """The queues of `returns`' calls (leaves `[calls, devices * capacity]`) and the genome table they index
+        (`[pop, D]`: each device's candidates in the first rows of its share)."""
+        devices, capacity = self.devices, self.capacity
+        padded, _ = pad_rows(genomes, devices)
+        per_device = padded.shape[0] // devices
+        chunk = max(1, self.evaluation.chunk // self.episodes)
+        queue, _ = episode_queue.population_queue(key, padded.shape[0], self.episodes, chunk, True, devices)
+        rows = self.config.pop_size // devices
+        table = jnp.zeros((devices, rows, padded.shape[1]), jnp.float32)
+        table = table.at[:, :per_device].set(padded.reshape(devices, per_device, -1)).reshape(-1, padded.shape[1])
+        items = per_device * self.episodes
+        starts = np.arange(0, items, capacity)
+        # Call c plays items starts[c] .. + capacity of each device (past the end: copies of the first, not played).
+        offsets = starts[:, None] + np.arange(capacity)[None]
+        take = np.where(offsets < items, offsets, 0)[:, None, :] + (np.arange(devices) * items)[None, :, None]
+        take = take.reshape(len(starts), devices * capacity)
+        count = np.minimum(capacity, items - starts)
+        calls = episode_queue.Queue(agent=queue.agent[take], reset_key=queue.reset_key[take],
+                                    step_key=queue.step_key[take], lane=queue.lane[take],
+                                    count=jnp.asarray(np.repeat(count[:, None], devices, 1), jnp.int32))
+        return calls, table
+
+    def compile(self) -> None:
+        self._prepare, self._evaluate, self._tell, self._inputs = compile_concurrently(*self._lowered)
+
+    def step(self, state: GAState, params: GAParams) -> tuple[GAState, dict]:
+        state, queue, step_cap = self._prepare(state)
+        sums, computed = self._evaluate(queue, state.population, step_cap)
+        return self._tell(state, sums, computed, params)
+
+    def returns(self, key: jax.Array, genomes: np.ndarray) -> np.ndarray:
+        """`[n, episodes]` returns of `genomes [n, D]` on the episodes `rollout.episode_returns` gives them, played
+        by the generation's evaluation program, `capacity` episodes per device and call."""
+        n = genomes.shape[0]
+        calls, table = self._inputs(key, jnp.asarray(genomes))
+        table = self._place(table)
+        step_cap = jnp.int32(self.task.env.time_limit)
+        returns = []
+        for call in range(calls.agent.shape[0]):
+            queue = jax.tree.map(lambda x: x[call], calls)
+            sums, _ = self._evaluate(self._place(queue), table, step_cap)
+            count = int(queue.count[0])
+            returns.append(np.asarray(sums["ret"]).reshape(self.devices, self.capacity)[:, :count])
+        per_item = np.concatenate(returns, axis=1)  # [devices, items]: each device's candidates, one after another
+        return per_item.reshape(-1, self.episodes)[:n]
+
+    def _place(self, tree):
+        """`tree`'s leaves split over the mesh by their first axis (as the evaluation program takes them)."""
+        return tree if self.split is None else jax.device_put(tree, jax.tree.map(lambda _: self.split, tree))
+
+
+def for_run(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,
+            candidates: int, episodes: int, layout: Optional[str] = None):
+    """The programs of a run (not compiled yet): `Queued` when the evaluation refills lanes, else `Fused`."""
+    layout = layout or ("queued" if evaluation.refill else "fused")
+    return {"queued": Queued, "fused": Fused}[layout](config, params, evaluation, task, state, candidates, episodes)

@@ -1,0 +1,46 @@
+"""The two program layouts of a run (`evojax_rl.programs`) give the same generations and champions."""
+
+import jax
+import numpy as np
+
+import envs
+from evojax_rl import ga, programs, settings, trainer
+from evojax_rl.evaluation import Task
+from evojax_rl.sharding import default_mesh
+
+
+def test_queued_programs_give_the_fused_ones_results():
+    """With `eval.refill` the champion check reuses the generation's queue program: a run's history, champion
+    and its score are those of the two-program layout (CartPole is exact in either)."""
+    env = envs.make("CartPole-v1")
+    resolved = settings.resolve("CartPole-v1", overrides={
+        "pop": 64, "generations": 3, "episodes": 2, "elites": 4, "eval.refill": True, "eval.skip_done": True,
+        "eval.chunk": 8, "eval.episodes": 150, "termination.target": None})
+    config, params, evaluation, termination = settings.build(resolved, env)
+    queued, fused = (trainer.evolve(env, config, params, termination, evaluation=evaluation, layout=layout)
+                     for layout in ("queued", "fused"))
+    assert [m["best"] for m in queued.history] == [m["best"] for m in fused.history]
+    assert [m["real_steps"] for m in queued.history] == [m["real_steps"] for m in fused.history]
+    np.testing.assert_array_equal(queued.champion, fused.champion)
+    assert (queued.champion_score, queued.champion_std) == (fused.champion_score, fused.champion_std)
+
+
+def test_queued_champion_returns_are_the_fused_evaluators():
+    """9 random genomes (padded to 10) x 150 episodes over 2 devices: 750 episodes per device, played in 12 calls of the
+    generation's 64-episode queue program, give `rollout.episode_returns`' returns episode by episode."""
+    env = envs.make("CartPole-v1")
+    resolved = settings.resolve("CartPole-v1", overrides={
+        "pop": 64, "episodes": 2, "elites": 4, "eval.refill": True, "eval.skip_done": True, "eval.chunk": 8,
+        "eval.episodes": 150})
+    config, params, evaluation, termination = settings.build(resolved, env)
+    task = Task(env, mesh=default_mesh(config.pop_size))
+    state = ga.init(jax.random.key(0), config, params)
+    genomes = np.asarray(state.population[:9])
+    queued, fused = (programs.for_run(config, params, evaluation, task, state, 8, 150, layout)
+                     for layout in ("queued", "fused"))
+    for run in (queued, fused):
+        run.compile()
+    got, want = queued.returns(jax.random.key(5), genomes), fused.returns(jax.random.key(5), genomes)
+    assert jax.device_count() == 2 and queued.capacity == 64 and got.shape == (9, 150)
+    np.testing.assert_array_equal(got, want)
+    assert len(np.unique(got)) > 20  # random agents: varied episodes, so a misplaced episode would show
