@@ -1,4 +1,4 @@
-"""`evojax-rl` command line: run | eval | experiment | envs | presets.
+"""`evojax-rl` command line: run | eval | experiment | envs | presets | settings.
 
 Every error in the user's input ends the command with one line on stderr (`evojax-rl: error: ...`, naming the
 field, the value and what is allowed) and exit status 2, before anything in a run folder is touched.
@@ -89,6 +89,7 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("envs", help="list the environments")
     sub.add_parser("presets", help="list the presets")
+    sub.add_parser("settings", help="list every setting: key, default, allowed values, meaning (Markdown)")
     return parser
 
 
@@ -283,9 +284,16 @@ def cmd_presets(args) -> int:
     return 0
 
 
+def cmd_settings(args) -> int:
+    from evojax_rl import settings
+
+    print(settings.markdown_table())
+    return 0
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     commands = {"run": cmd_run, "eval": cmd_eval, "experiment": cmd_experiment, "envs": cmd_envs,
-                "presets": cmd_presets}
+                "presets": cmd_presets, "settings": cmd_settings}
     _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
     try:
         args = _parser().parse_args(argv)

@@ -72,8 +72,9 @@ class GAConfig:
     crossover: str = setting("uniform", "crossover.kind", "crossover of a parent pair",
                              choices=tuple(operators.CROSSOVERS))
     crossover_points: int = setting(2, "crossover.points", "cuts of multi_point crossover", low=1)
-    mutation: str = setting("gaussian", "mutation.kind",
-                            f"{' | '.join(operators.MUTATORS)}, or a mixture such as random_reset+swap")
+    mutation: str = setting("gaussian", "mutation.kind", "mutation operator, or several applied in turn",
+                            allowed_text=f"{', '.join(operators.MUTATORS)}, or a '+'-joined mixture such as "
+                                         "random_reset+swap")
     mutation_decay: str = setting("constant", "mutation.decay", "schedule of p_m and sigma", choices=SCHEDULE_KINDS)
     immigrant_decay: str = setting("gaussian", "immigrants.decay", "schedule of the random-agent probability",
                                    choices=SCHEDULE_KINDS)

@@ -26,6 +26,7 @@ class Setting:
       above: exclusive lower bound of a number (None: none).
       choices: the allowed strings.
       optional: None is allowed (it means "off").
+      allowed_text: what is allowed, in words, where the bounds and choices do not say it all (checked elsewhere).
     """
 
     key: str
@@ -37,15 +38,20 @@ class Setting:
     above: Optional[float] = None
     choices: Optional[tuple[str, ...]] = None
     optional: bool = False
+    allowed_text: Optional[str] = None
 
     def allowed(self) -> str:
         """What `check_value` accepts, in words."""
+        if self.allowed_text is not None:
+            return self.allowed_text
         if self.choices is not None:
             return ", ".join(self.choices)
         if self.kind is list:
             return f"a list of integers, each >= {self.low:g}" if self.low is not None else "a list of integers"
+        if self.kind is bool:
+            return "true or false"
         if self.kind not in (int, float):
-            return f"a {self.kind.__name__}"
+            return "a string"
         parts = []
         if self.above is not None:
             parts.append(f"> {self.above:g}")
@@ -53,7 +59,7 @@ class Setting:
             parts.append(f">= {self.low:g}")
         if self.high is not None:
             parts.append(f"<= {self.high:g}")
-        words = " and ".join(parts) if parts else "any number"
+        words = " and ".join(parts) if parts else ("any integer" if self.kind is int else "any number")
         return f"{words}{' (or none)' if self.optional else ''}"
 
     def check_value(self, value: Any) -> None:

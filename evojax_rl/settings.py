@@ -52,11 +52,29 @@ def _declared() -> dict[str, Setting]:
     return found
 
 
-DECLARED = _declared()
+def _grouped(declared: dict[str, Setting]) -> dict[str, Setting]:
+    """The keys grouped by their first part (`mutation.*` together), groups in order of first declaration."""
+    order = {}
+    for key in declared:
+        order.setdefault(key.split(".")[0], len(order))
+    return dict(sorted(declared.items(), key=lambda item: order[item[0].split(".")[0]]))
+
+
+DECLARED = _grouped(_declared())
 # key: (default, type, help), for listing and parsing; list defaults as lists (TOML's arrays).
 FIELDS: dict[str, tuple[Any, type, str]] = {
     key: (list(entry.default) if entry.kind is list else entry.default, entry.kind, entry.help)
     for key, entry in DECLARED.items()}
+
+
+def markdown_table() -> str:
+    """Every setting as a Markdown table (key, default, allowed, meaning): `evojax-rl settings` and the README."""
+    rows = ["| key | default | allowed | meaning |", "|---|---|---|---|"]
+    for key, entry in DECLARED.items():
+        default = FIELDS[key][0]
+        shown = "none" if default is None else str(default).lower() if isinstance(default, bool) else str(default)
+        rows.append(f"| `{key}` | `{shown}` | {entry.allowed()} | {entry.help} |")
+    return "\n".join(rows)
 
 
 def defaults() -> dict[str, Any]:
