@@ -135,7 +135,7 @@ def cmd_run(args) -> int:
     wall = time.perf_counter()
     cache_dir = compile_cache.enable(args.compile_cache)
     if not args.quiet:
-        print(f"evojax-rl: compiling the generation step and the champion evaluator "
+        print(f"evojax-rl: compiling the generation and champion-evaluation programs "
               f"(compile cache: {cache_dir or 'off'})", file=sys.stderr, flush=True)
     run_dir.write_config(out, args.env_id, resolved)
     log = run_dir.LogWriter(out)

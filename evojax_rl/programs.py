@@ -186,5 +186,8 @@ class Queued:
 def for_run(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,
             candidates: int, episodes: int, layout: Optional[str] = None):
     """The programs of a run (not compiled yet): `Queued` when the evaluation refills lanes, else `Fused`."""
+    layouts = {"queued": Queued, "fused": Fused}
     layout = layout or ("queued" if evaluation.refill else "fused")
-    return {"queued": Queued, "fused": Fused}[layout](config, params, evaluation, task, state, candidates, episodes)
+    if layout not in layouts:
+        raise ValueError(f"layout: {layout!r} is not allowed; allowed: {', '.join(layouts)}")
+    return layouts[layout](config, params, evaluation, task, state, candidates, episodes)
