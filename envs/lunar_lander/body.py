@@ -90,5 +90,16 @@ def origin(x, y, cos, sin, shape: Shape):
     return x - (cos * lx - sin * ly), y - (sin * lx + cos * ly)
 
 
-def rotation(a):
-    return jnp.cos(a), jnp.sin(a)
+def integrate(body: Body, h) -> Body:
+    """Box2D's position integration over `h` seconds: the velocities clamped so that one step moves the body at
+    most `MAX_TRANSLATION` (m) and turns it at most `MAX_ROTATION` (rad), then x += h v. Returns the moved body
+    with its clamped velocities."""
+    vx, vy, w = body.vx, body.vy, body.w
+    tx, ty = h * vx, h * vy
+    t2 = tx * tx + ty * ty
+    big = t2 > g.MAX_TRANSLATION ** 2
+    ratio = g.MAX_TRANSLATION / jnp.sqrt(jnp.where(big, t2, 1.0))
+    vx, vy = jnp.where(big, vx * ratio, vx), jnp.where(big, vy * ratio, vy)
+    r = h * w
+    w = jnp.where(r * r > g.MAX_ROTATION ** 2, w * (g.MAX_ROTATION / jnp.abs(r)), w)
+    return Body(x=body.x + h * vx, y=body.y + h * vy, a=body.a + h * w, vx=vx, vy=vy, w=w)

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from envs import sparse
 from envs.lunar_lander import contact, geometry as g, joint, stored, toi
-from envs.lunar_lander.body import HULL, LEG, Body, origin, shape_data
+from envs.lunar_lander.body import HULL, LEG, Body, integrate, origin, shape_data
 from envs.lunar_lander.collision import EMPTY, Manifold, collide_edge_polygon
 
 SHAPES = (HULL, LEG, LEG)  # body order: hull, legs[0], legs[1]
@@ -225,18 +225,8 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
         t2=jnp.where(block, jnp.stack([i[3] for i in solved_imps]), contacts.t2),
     )
 
-    pos, vel = [], list(vel)
-    for i, b in enumerate(bodies):
-        vx, vy, w = vel[i]
-        tx, ty = h * vx, h * vy
-        t2 = tx * tx + ty * ty
-        ratio = jnp.where(t2 > g.MAX_TRANSLATION ** 2, g.MAX_TRANSLATION / jnp.sqrt(t2), 1.0)
-        vx, vy = jnp.where(t2 > g.MAX_TRANSLATION ** 2, vx * ratio, vx), jnp.where(
-            t2 > g.MAX_TRANSLATION ** 2, vy * ratio, vy)
-        r = h * w
-        w = jnp.where(r * r > g.MAX_ROTATION ** 2, w * (g.MAX_ROTATION / jnp.abs(r)), w)
-        pos.append((b.x + h * vx, b.y + h * vy, b.a + h * w))
-        vel[i] = (vx, vy, w)
+    moved = [integrate(b.replace(vx=v[0], vy=v[1], w=v[2]), h) for b, v in zip(bodies, vel)]
+    pos, vel = [(b.x, b.y, b.a) for b in moved], [_vel(b) for b in moved]
 
     def position_iteration(ops, carry):
         manifolds, jcons, _ = ops

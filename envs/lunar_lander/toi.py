@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.lunar_lander import contact, geometry as g, stored
-from envs.lunar_lander.body import Body, Shape, origin
+from envs.lunar_lander.body import Body, Shape, integrate, origin
 from envs.lunar_lander.collision import collide_edge_polygon
 
 TARGET = max(g.LINEAR_SLOP, 2 * g.POLYGON_RADIUS - 3 * g.LINEAR_SLOP)
@@ -187,15 +187,7 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
     _, _, (vx, vy, w), _ = jax.lax.while_loop(
         lambda c: (c[0] < velocity_iterations) & ~c[1], velocity_iteration,
         (jnp.int32(0), ~solve, (end.vx, end.vy, end.w), tuple((zero, zero, zero, zero) for _ in cons)))
-    h = (1.0 - alpha) * g.DT
-    tx, ty = h * vx, h * vy
-    t2 = tx * tx + ty * ty
-    big = t2 > g.MAX_TRANSLATION ** 2
-    ratio = g.MAX_TRANSLATION / jnp.sqrt(jnp.where(big, t2, 1.0))
-    vx, vy = jnp.where(big, vx * ratio, vx), jnp.where(big, vy * ratio, vy)
-    r = h * w
-    w = jnp.where(r * r > g.MAX_ROTATION ** 2, w * (g.MAX_ROTATION / jnp.abs(r)), w)
-    solved = Body(x=x + h * vx, y=y + h * vy, a=a + h * w, vx=vx, vy=vy, w=w)
+    solved = integrate(Body(x=x, y=y, a=a, vx=vx, vy=vy, w=w), (1.0 - alpha) * g.DT)
     body = _select(solve, solved, end)
     before = [slots.count[j] > 0 for j in range(2)]
     after = [ms[j].count > 0 for j in range(2)]
