@@ -1,6 +1,6 @@
 """LunarLander-v3 and LunarLanderContinuous-v3 as pure JAX, following Gymnasium 1.4 on pybox2d (Box2D 2.3).
 
-Modules: `geometry` (the scene's constants), `terrain`, `collision` (edge vs polygon manifold), `contact` and
+Modules: `geometry` (the scene's constants), `terrain`, `collision` (edge vs polygon manifold), `contact_solver` and
 `joint` (Box2D 2.3's constraint solvers), `solver` (one world step), `env` (engines, observation, reward, end),
 `gym_bridge` (Gymnasium's random draws and state, for tests), `heuristic` (Gymnasium's controller in JAX).
 

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 
 from envs import sparse
-from envs.lunar_lander import contact, geometry as g, joint, stored, toi
+from envs.lunar_lander import contact_solver, geometry as g, joint, stored, toi
 from envs.lunar_lander.body import HULL, LEG, Body, integrate, origin, shape_data
 from envs.lunar_lander.collision import EMPTY, Manifold, collide_edge_polygon
 
@@ -193,10 +193,10 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
     cons, imps = {}, {}
     for s in slots:
         b = s // 2
-        c, on1, on2 = contact.prepare(manifolds[s], bodies[b].x, bodies[b].y, *rot[b], SHAPES[b])
+        c, on1, on2 = contact_solver.prepare(manifolds[s], bodies[b].x, bodies[b].y, *rot[b], SHAPES[b])
         cons[s] = c
         imps[s] = (contacts.n1[s], contacts.n2[s], contacts.t1[s], contacts.t2[s])
-        vel[b] = contact.warm_start(c, on1, on2, imps[s], *vel[b], SHAPES[b])
+        vel[b] = contact_solver.warm_start(c, on1, on2, imps[s], *vel[b], SHAPES[b])
     jcons, jimps = [None, None], list(joint_impulses)
     for k in JOINT_ORDER:
         jcons[k], jimps[k] = joint.prepare(k, bodies[0].a, bodies[1 + k].a, jimps[k])
@@ -210,7 +210,7 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
             jimps[k], vel[0], vel[1 + k] = joint.solve_velocity(k, jcons[k], jimps[k], vel[0], vel[1 + k], one)
         for s in slots:
             b = s // 2
-            imps[s], *v = contact.solve_velocity(cons[s], SHAPES[b].friction, imps[s], *vel[b], SHAPES[b], one)
+            imps[s], *v = contact_solver.solve_velocity(cons[s], SHAPES[b].friction, imps[s], *vel[b], SHAPES[b], one)
             vel[b] = tuple(v)
         return tuple(vel), tuple(jimps), imps
 
@@ -235,7 +235,7 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
         min_sep = jnp.float32(0.0)
         for s in slots:
             b = s // 2
-            x, y, a, sep = contact.solve_position(manifolds[s], *pos[b], SHAPES[b])
+            x, y, a, sep = contact_solver.solve_position(manifolds[s], *pos[b], SHAPES[b])
             pos[b] = (x, y, a)
             min_sep = jnp.minimum(min_sep, sep)
         ok = min_sep >= -3.0 * g.LINEAR_SLOP

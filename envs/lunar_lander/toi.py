@@ -17,7 +17,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from envs.lunar_lander import contact, geometry as g, stored
+from envs.lunar_lander import contact_solver, geometry as g, stored
 from envs.lunar_lander.body import Body, Shape, integrate, origin
 from envs.lunar_lander.collision import collide_edge_polygon
 
@@ -161,21 +161,21 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
         i, _, x, y, a = c
         min_sep = jnp.zeros_like(x)
         for m in ordered:
-            x, y, a, sep = contact.solve_position(m, x, y, a, shape, TOI_BAUMGARTE)
+            x, y, a, sep = contact_solver.solve_position(m, x, y, a, shape, TOI_BAUMGARTE)
             min_sep = jnp.minimum(min_sep, sep)
         return i + 1, min_sep >= -1.5 * g.LINEAR_SLOP, x, y, a
 
     _, _, x, y, a = jax.lax.while_loop(lambda c: (c[0] < TOI_POSITION_ITERATIONS) & ~c[1], position_iteration,
                                        (jnp.int32(0), ~solve, x, y, a))
     cos, sin = jnp.cos(a), jnp.sin(a)
-    cons = [contact.prepare(m, x, y, cos, sin, shape)[0] for m in ordered]
+    cons = [contact_solver.prepare(m, x, y, cos, sin, shape)[0] for m in ordered]
     one = stored.runtime_one(velocity_iterations)
 
     def velocity_iteration(c):
         i, _, v, imp = c
         new_imp = []
         for con, im in zip(cons, imp):
-            im, *v = contact.solve_velocity(con, shape.friction, im, *v, shape, one)
+            im, *v = contact_solver.solve_velocity(con, shape.friction, im, *v, shape, one)
             new_imp.append(im)
         same = jnp.bool_(True)
         for p, q in zip(jax.tree.leaves(new_imp), jax.tree.leaves(imp)):
