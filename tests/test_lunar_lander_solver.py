@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.lunar_lander import gym_bridge, solver
+from envs.lunar_lander import contacts, gym_bridge, solver
 
 
 def _states():
@@ -21,11 +21,11 @@ def _states():
 def _island(state, slots=None):
     """The island solve of one agent's next no-op step with the given contact slots (None: `solver.solve`)."""
     bodies = (state.hull, state.leg0, state.leg1)
-    manifolds, contacts, _, _ = solver.collide(bodies, state.contacts, state.terrain_y)
+    manifolds, carried, _, _ = contacts.collide(bodies, state.contacts, state.terrain_y)
     joints = tuple(tuple(state.joint_impulse[k, i] for i in range(4)) for k in range(2))
-    args = (bodies, manifolds, contacts, joints, (0.0, 0.0), 0.0, -10.0, 180, 60)
+    args = (bodies, manifolds, carried, joints, (0.0, 0.0), 0.0, -10.0, 180, 60)
     out = solver.solve(*args) if slots is None else solver._island(*args, slots=slots)
-    return out, jnp.any(contacts.count > 0)
+    return out, jnp.any(carried.count > 0)
 
 
 def test_free_flight_shortcut_changes_no_number():

@@ -80,6 +80,7 @@ HULL = Shape(inv_mass=g.HULL_INV_MASS, inv_i=g.HULL_INV_I, local_center=g.HULL_L
              friction=g.HULL_FRICTION)
 LEG = Shape(inv_mass=g.LEG_INV_MASS, inv_i=g.LEG_INV_I, local_center=(0.0, 0.0), vertices=g.LEG_VERTICES,
             normals=g.LEG_NORMALS, centroid=g.LEG_CENTROID, friction=g.LEG_FRICTION)
+SHAPES = (HULL, LEG, LEG)  # body order: hull, legs[0], legs[1]
 
 
 def origin(x, y, cos, sin, shape: Shape):

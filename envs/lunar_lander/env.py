@@ -19,6 +19,7 @@ import jax.numpy as jnp
 
 from envs.lunar_lander import geometry as g, solver, terrain
 from envs.lunar_lander.body import HULL, Body, origin
+from envs.lunar_lander.contacts import Contacts, collide, empty_contacts
 
 MAIN_ENGINE_POWER = 13.0
 SIDE_ENGINE_POWER = 0.6
@@ -61,7 +62,7 @@ class State:
     leg0: Body
     leg1: Body
     joint_impulse: jax.Array
-    contacts: solver.Contacts
+    contacts: Contacts
     leg_contact: jax.Array
     game_over: jax.Array
     sleep_time: jax.Array
@@ -147,7 +148,7 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
 
     hull = _engines(state.hull, main, side_dir, side, dispersion[0], dispersion[1])
     bodies = (hull, state.leg0, state.leg1)
-    manifolds, contacts, begin, end = solver.collide(bodies, state.contacts, state.terrain_y, airborne)
+    manifolds, contacts, begin, end = collide(bodies, state.contacts, state.terrain_y, airborne)
     leg_contact = jnp.stack([
         _update_flags(state.leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
         for k in range(2)])
@@ -203,7 +204,7 @@ def initial_state(heights, force, wind_idx, torque_idx) -> State:
     legs = [body(g.W / 2 - i * 20 / g.SCALE, g.H, i * 0.05) for i in g.LEG_SIGN]
     return State(
         hull=hull, leg0=legs[0], leg1=legs[1], joint_impulse=jnp.zeros((2, 4), jnp.float32),
-        contacts=solver.empty_contacts(), leg_contact=jnp.zeros((2,), bool), game_over=jnp.bool_(False),
+        contacts=empty_contacts(), leg_contact=jnp.zeros((2,), bool), game_over=jnp.bool_(False),
         sleep_time=jnp.zeros((3,), jnp.float32), awake=jnp.bool_(True), prev_shaping=zero,
         terrain_y=terrain.smooth(jnp.asarray(heights, jnp.float32)),
         wind_idx=jnp.asarray(wind_idx, jnp.int32), torque_idx=jnp.asarray(torque_idx, jnp.int32),

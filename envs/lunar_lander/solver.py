@@ -1,156 +1,29 @@
-"""One `b2World::Step(1/50, velocity_iterations, position_iterations)` for the lander's fixed scene (Box2D 2.3).
+"""b2Island::Solve (Box2D 2.3) for the lander's one island: hull + 2 legs, joined by 2 revolute joints, on the
+contact slots of `contacts`.
 
-The scene: hull + 2 legs (one island, joined by 2 revolute joints) over 10 static terrain edges. Each body keeps
-two contact slots, for the two terrain edges under its x-range (edges are 2 m wide and a body is < 1.3 m wide, so
-no other edge can be within the 0.02 m contact distance). The baseline edge at y = 0 lies under the terrain and is
-left out. Order of operations, as in Box2D:
-
-1. Collide: manifolds at the start-of-step poses; warm-start impulses carried by feature id; begin/end events.
-2. Island solve: integrate forces; warm start contacts then joints; velocity iterations (joint of legs[1], joint of
-   legs[0], then contacts of legs[1], hull, legs[0]); integrate positions with Box2D's clamps; position iterations
-   (contacts then joints) with Box2D's early exit; sleep bookkeeping.
-
-3. Continuous collision per body (`toi`), after the discrete solve.
+One `b2World::Step(1/50, velocity_iterations, position_iterations)` is, in Box2D's order, `contacts.collide`, the
+island solve here (`solve`) and continuous collision (`solve_toi`); `env.advance` runs the three. The island solve:
+integrate forces; warm start contacts then joints; velocity iterations (joint of legs[1], joint of legs[0], then
+contacts of legs[1], hull, legs[0]); integrate positions with Box2D's clamps (`body.integrate`); position
+iterations (contacts then joints) with Box2D's early exit. Sleeping is decided by the caller (`env.advance`).
 Loops over iterations are `lax.fori_loop` / `lax.while_loop`; everything inside is per-agent scalar arithmetic.
 """
 
 from __future__ import annotations
 
-import chex
 import jax
 import jax.numpy as jnp
 
 from envs import sparse
 from envs.lunar_lander import contact_solver, geometry as g, joint, stored, toi
-from envs.lunar_lander.body import HULL, LEG, Body, integrate, origin, shape_data
-from envs.lunar_lander.collision import EMPTY, Manifold, collide_edge_polygon
+from envs.lunar_lander.body import HULL, SHAPES, Body, integrate, shape_data
+from envs.lunar_lander.collision import Manifold
+from envs.lunar_lander.contacts import Contacts, slot_edges
 
-SHAPES = (HULL, LEG, LEG)  # body order: hull, legs[0], legs[1]
 # Box2D's island order (a depth-first search seeded at the newest body, legs[1]): contacts of legs[1], the hull,
 # legs[0]; within a body the newest contact first, approximated here by the higher edge index first.
 CONTACT_ORDER = (5, 4, 1, 0, 3, 2)  # slot = 2 * body + j, j = 0 for edge k, 1 for edge k + 1
 JOINT_ORDER = (1, 0)
-
-
-@chex.dataclass(frozen=True)
-class Contacts:
-    """Contact slots of the last step, `[6]` each, slot = 2 * body + j (body 0 hull, 1 legs[0], 2 legs[1]).
-
-    edge: int32 terrain edge index 0..9 (-1: none). count: int32 manifold points. id1, id2: int32 feature keys.
-    n1, n2, t1, t2: accumulated normal / tangent impulses (N s) for warm starting.
-    """
-
-    edge: jax.Array
-    count: jax.Array
-    id1: jax.Array
-    id2: jax.Array
-    n1: jax.Array
-    n2: jax.Array
-    t1: jax.Array
-    t2: jax.Array
-
-
-def empty_contacts() -> Contacts:
-    i = jnp.full((6,), -1, jnp.int32)
-    z = jnp.zeros((6,), jnp.float32)
-    return Contacts(edge=i, count=jnp.zeros((6,), jnp.int32), id1=i, id2=i, n1=z, n2=z, t1=z, t2=z)
-
-
-def _edge_x(e):
-    return 2.0 * e.astype(jnp.float32)
-
-
-def _first_edge(body: Body, cos, sin, shape):
-    """Index k of the left one of the two edges under the body (its x-range widened by 0.1 m), its origin, and
-    its lowest vertex's height (m)."""
-    ox, oy = origin(body.x, body.y, cos, sin, shape)
-    xmin = ymin = None
-    for vx, vy in shape.vertices:
-        x = cos * vx - sin * vy + ox
-        y = sin * vx + cos * vy + oy
-        xmin = x if xmin is None else jnp.minimum(xmin, x)
-        ymin = y if ymin is None else jnp.minimum(ymin, y)
-    return jnp.clip(jnp.floor((xmin - 0.1) * 0.5), 0, 8).astype(jnp.int32), ox, oy, ymin
-
-
-# A body whose lowest vertex is this far above both of its edges' highest end cannot produce a manifold point
-# (Box2D's edge-polygon manifold reaches 2 polygon radii = 0.02 m); the rest is margin.
-_NEAR = 0.1
-
-
-def _manifolds(ends, poses):
-    """The 6 slots' manifolds (one trace for all slots: vmap over slots, shapes padded), leaves `[6]`; slots
-    without points hold `collision.EMPTY`'s values, so that a far-away agent's result is the same either way."""
-    shapes = shape_data([SHAPES[s // 2] for s in range(6)])
-    fn = lambda v1, v2, pose, sh: collide_edge_polygon(v1, v2, *pose, sh.vertices, sh.normals,  # noqa: E731
-                                                       sh.centroid, sh.count)
-    m = jax.vmap(fn)(ends[0], ends[1], poses, shapes)
-    return jax.tree.map(lambda x, e: jnp.where(m.count > 0, x, e), m, _no_manifolds())
-
-
-def _no_manifolds():
-    return jax.tree.map(lambda e: jnp.full((6,), e), EMPTY)
-
-
-def collide(bodies, old: Contacts, terrain_y, airborne: bool = False):
-    """Box2D's Collide for the 6 slots. Returns (manifolds [6 list], carried Contacts, begin [6], end [6]).
-
-    `terrain_y` is `[11]` float32, the terrain vertex heights at x = 0, 2, ..., 20 m. `end[s]` flags old slot s,
-    `begin[s]` new slot s. `airborne` (static): the caller knows no body is near the ground, so no manifold is
-    computed (or compiled); the slots' edges are still recorded.
-    """
-    poses, edges, near = [], [], []
-    for b, (body, shape) in enumerate(zip(bodies, SHAPES)):
-        cos, sin = jnp.cos(body.a), jnp.sin(body.a)
-        k, ox, oy, ymin = _first_edge(body, cos, sin, shape)
-        near.append(ymin < jnp.maximum(jnp.maximum(terrain_y[k], terrain_y[k + 1]), terrain_y[k + 2]) + _NEAR)
-        for j in range(2):
-            poses.append((ox, oy, cos, sin))
-            edges.append(k + j)
-    ends = _edge_ends(jnp.stack(edges), terrain_y)
-    stacked = tuple(jnp.stack([p[i] for p in poses]) for i in range(4))
-    # Most agents fly well above the ground: only those near it pay for the manifolds, also when batched.
-    manifolds = _unstack(_no_manifolds() if airborne else sparse.branch(
-        jnp.any(jnp.stack(near)), lambda ops: _manifolds(*ops), lambda ops: _no_manifolds(), (ends, stacked),
-        width=0.25), 6)
-
-    fields = {f: [] for f in ("n1", "n2", "t1", "t2")}
-    begin, touching_new = [], []
-    for s, (m, e) in enumerate(zip(manifolds, edges)):
-        b = s // 2
-        n1 = n2 = t1 = t2 = jnp.float32(0.0)
-        was = jnp.bool_(False)
-        for r in (2 * b, 2 * b + 1):
-            match = old.edge[r] == e
-            was = was | (match & (old.count[r] > 0))
-            for key, on, dst in ((m.id1, m.count >= 1, 0), (m.id2, m.count >= 2, 1)):
-                hit1 = match & on & (old.count[r] >= 1) & (old.id1[r] == key)
-                hit2 = match & on & (old.count[r] >= 2) & (old.id2[r] == key) & ~hit1
-                nv = jnp.where(hit1, old.n1[r], jnp.where(hit2, old.n2[r], 0.0))
-                tv = jnp.where(hit1, old.t1[r], jnp.where(hit2, old.t2[r], 0.0))
-                if dst == 0:
-                    n1, t1 = n1 + nv, t1 + tv
-                else:
-                    n2, t2 = n2 + nv, t2 + tv
-        for f, v in zip(("n1", "n2", "t1", "t2"), (n1, n2, t1, t2)):
-            fields[f].append(v)
-        touching_new.append(m.count > 0)
-        begin.append((m.count > 0) & ~was)
-
-    end = []
-    for r in range(6):
-        b = r // 2
-        still = jnp.bool_(False)
-        for s in (2 * b, 2 * b + 1):
-            still = still | ((edges[s] == old.edge[r]) & touching_new[s])
-        end.append((old.count[r] > 0) & ~still)
-
-    carried = Contacts(
-        edge=jnp.stack(edges), count=jnp.stack([m.count for m in manifolds]),
-        id1=jnp.stack([m.id1 for m in manifolds]), id2=jnp.stack([m.id2 for m in manifolds]),
-        **{f: jnp.stack(v) for f, v in fields.items()},
-    )
-    return manifolds, carried, jnp.stack(begin), jnp.stack(end)
 
 
 def _vel(b: Body):
@@ -256,22 +129,12 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
     return bodies, contacts, jimps, solved
 
 
-def _edge_ends(e, terrain_y):
-    return (_edge_x(e), terrain_y[e]), (_edge_x(e + 1), terrain_y[e + 1])
-
-
 def _stack(*trees):
     return jax.tree.map(lambda *x: jnp.stack(x), *trees)
 
 
 def _unstack(tree, n):
     return [jax.tree.map(lambda x: x[i], tree) for i in range(n)]
-
-
-def _slot_edges(contacts: Contacts, terrain_y):
-    """The two slots' ((x1, y1), (x2, y2)) edge ends per body, each leaf `[3]`."""
-    edges = jax.tree.map(lambda x: x.reshape(3, 2), _edge_ends(contacts.edge, terrain_y))
-    return tuple(jax.tree.map(lambda x: x[:, j], edges) for j in range(2))
 
 
 def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations, airborne: bool = False):
@@ -284,9 +147,9 @@ def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations, ai
     """
     if airborne:
         return _no_event(start, end, contacts, terrain_y, velocity_iterations)
-    slot_edges = _slot_edges(contacts, terrain_y)
+    edges = slot_edges(contacts, terrain_y)
     hit = jax.vmap(lambda s0, s1, sh, e: jax.vmap(lambda e: toi.may_hit(s0, s1, sh, *e))(
-        jax.tree.map(lambda *x: jnp.stack(x), *e)))(_stack(*start), _stack(*end), shape_data(SHAPES), slot_edges)
+        jax.tree.map(lambda *x: jnp.stack(x), *e)))(_stack(*start), _stack(*end), shape_data(SHAPES), edges)
     return sparse.branch(jnp.any(hit), lambda ops: _resolve(*ops), lambda ops: _no_event(*ops),
                          (start, end, contacts, terrain_y, velocity_iterations))
 
@@ -297,11 +160,11 @@ def _no_event(start, end, contacts: Contacts, terrain_y, velocity_iterations):
 
 
 def _resolve(start, end, contacts: Contacts, terrain_y, velocity_iterations):
-    slot_edges = _slot_edges(contacts, terrain_y)
+    edges = slot_edges(contacts, terrain_y)
     by_body = lambda x: x.reshape(3, 2)  # noqa: E731
     fn = lambda s0, s1, sh, old, e: toi.resolve(s0, s1, sh, old, e, velocity_iterations)  # noqa: E731
     bodies, updates, begin, ended = jax.vmap(fn)(_stack(*start), _stack(*end), shape_data(SHAPES),
-                                                 jax.tree.map(by_body, contacts), slot_edges)
+                                                 jax.tree.map(by_body, contacts), edges)
     per_slot = lambda xs: jnp.stack(xs, axis=1).reshape(6)  # [3 bodies] x 2 slots -> slot order  # noqa: E731
     changed = per_slot([u[2] for u in updates])
     values = dict(count=[u[0].count for u in updates], id1=[u[0].id1 for u in updates],

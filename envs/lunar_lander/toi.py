@@ -20,6 +20,7 @@ import jax.numpy as jnp
 from envs.lunar_lander import contact_solver, geometry as g, stored
 from envs.lunar_lander.body import Body, Shape, integrate, origin
 from envs.lunar_lander.collision import collide_edge_polygon
+from envs.lunar_lander.contacts import carried_impulses
 
 TARGET = max(g.LINEAR_SLOP, 2 * g.POLYGON_RADIUS - 3 * g.LINEAR_SLOP)
 TOLERANCE = 0.25 * g.LINEAR_SLOP
@@ -112,17 +113,6 @@ def time_of_impact(b0: Body, b1: Body, shape: Shape, v1, v2):
     return jnp.where(alpha < 1.0 - 10.0 * _EPSILON, alpha, 1.0)
 
 
-def _matched(m, old, r):
-    """Impulses (n1, n2, t1, t2) of manifold `m` carried by feature id from old slot `r` (b2Contact::Update)."""
-    out = []
-    for key, on in ((m.id1, m.count >= 1), (m.id2, m.count >= 2)):
-        hit1 = on & (old.count[r] >= 1) & (old.id1[r] == key)
-        hit2 = on & (old.count[r] >= 2) & (old.id2[r] == key) & ~hit1
-        out.append((jnp.where(hit1, old.n1[r], jnp.where(hit2, old.n2[r], 0.0)),
-                    jnp.where(hit1, old.t1[r], jnp.where(hit2, old.t2[r], 0.0))))
-    return out[0][0], out[1][0], out[0][1], out[1][1]
-
-
 def _select(flag, a, b):
     return jax.tree.map(lambda p, q: jnp.where(flag, p, q), a, b)
 
@@ -150,7 +140,7 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
     hit = jnp.where(first, ms[1].count, ms[0].count) > 0
     # The TOI contact is always re-evaluated; the body's other contact only when the TOI contact touches.
     changed = [event & (hit | (first == (j == 1))) for j in range(2)]
-    imps = [_matched(ms[j], slots, j) for j in range(2)]
+    imps = [carried_impulses(ms[j], slots, j) for j in range(2)]
     solve = event & hit
     island = [_select(changed[j], ms[j], ms[j].replace(count=jnp.zeros_like(ms[j].count))) for j in range(2)]
     order = (1, 0)  # solve the TOI contact first: swap when it is slot 0
