@@ -17,7 +17,7 @@ import chex
 import jax
 import jax.numpy as jnp
 
-from envs.lunar_lander import geometry as g, solver, terrain
+from envs.lunar_lander import geometry as g, solver, terrain, toi
 from envs.lunar_lander.body import HULL, Body, origin
 from envs.lunar_lander.contacts import Contacts, collide, empty_contacts
 
@@ -159,8 +159,8 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
     bodies, contacts, joints, solved = solver.solve(
         bodies, manifolds, contacts, joints, (force[0] + wind, force[1]), torque, params.gravity,
         params.velocity_iterations, params.position_iterations, airborne)
-    bodies, contacts, begin, end = solver.solve_toi(start, bodies, contacts, state.terrain_y,
-                                                    params.velocity_iterations, airborne)
+    bodies, contacts, begin, end = toi.solve(start, bodies, contacts, state.terrain_y, params.velocity_iterations,
+                                             airborne)
     leg_contact = jnp.stack([
         _update_flags(leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
         for k in range(2)])

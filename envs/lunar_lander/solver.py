@@ -2,7 +2,7 @@
 contact slots of `contacts`.
 
 One `b2World::Step(1/50, velocity_iterations, position_iterations)` is, in Box2D's order, `contacts.collide`, the
-island solve here (`solve`) and continuous collision (`solve_toi`); `env.advance` runs the three. The island solve:
+island solve here (`solve`) and continuous collision (`toi.solve`); `env.advance` runs the three. The island solve:
 integrate forces; warm start contacts then joints; velocity iterations (joint of legs[1], joint of legs[0], then
 contacts of legs[1], hull, legs[0]); integrate positions with Box2D's clamps (`body.integrate`); position
 iterations (contacts then joints) with Box2D's early exit. Sleeping is decided by the caller (`env.advance`).
@@ -15,10 +15,10 @@ import jax
 import jax.numpy as jnp
 
 from envs import sparse
-from envs.lunar_lander import contact_solver, geometry as g, joint, stored, toi
-from envs.lunar_lander.body import HULL, SHAPES, Body, integrate, shape_data
+from envs.lunar_lander import contact_solver, geometry as g, joint, stored
+from envs.lunar_lander.body import HULL, SHAPES, Body, integrate
 from envs.lunar_lander.collision import Manifold
-from envs.lunar_lander.contacts import Contacts, slot_edges
+from envs.lunar_lander.contacts import Contacts
 
 # Box2D's island order (a depth-first search seeded at the newest body, legs[1]): contacts of legs[1], the hull,
 # legs[0]; within a body the newest contact first, approximated here by the higher edge index first.
@@ -127,49 +127,3 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
                                        (jnp.int32(0), jnp.bool_(False), tuple(pos)), together=2, width=32)
     bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))
     return bodies, contacts, jimps, solved
-
-
-def _stack(*trees):
-    return jax.tree.map(lambda *x: jnp.stack(x), *trees)
-
-
-def _unstack(tree, n):
-    return [jax.tree.map(lambda x: x[i], tree) for i in range(n)]
-
-
-def solve_toi(start, end, contacts: Contacts, terrain_y, velocity_iterations, airborne: bool = False):
-    """Continuous collision for each body (`toi.resolve`, one trace for all three bodies via padded shapes).
-
-    `start`, `end`: the bodies before and after the discrete solve. Returns (bodies, contacts, begin [6], end [6])
-    with the events of slot 2 * body + j. Only agents whose sweep may hit an edge (`toi.may_hit`, a few per
-    thousand steps) pay for the root finder and the sub-step, also when batched (`envs.sparse.branch`).
-    `airborne` (static): no sweep can reach an edge, so none is tested (or compiled).
-    """
-    if airborne:
-        return _no_event(start, end, contacts, terrain_y, velocity_iterations)
-    edges = slot_edges(contacts, terrain_y)
-    hit = jax.vmap(lambda s0, s1, sh, e: jax.vmap(lambda e: toi.may_hit(s0, s1, sh, *e))(
-        jax.tree.map(lambda *x: jnp.stack(x), *e)))(_stack(*start), _stack(*end), shape_data(SHAPES), edges)
-    return sparse.branch(jnp.any(hit), lambda ops: _resolve(*ops), lambda ops: _no_event(*ops),
-                         (start, end, contacts, terrain_y, velocity_iterations))
-
-
-def _no_event(start, end, contacts: Contacts, terrain_y, velocity_iterations):
-    del start, terrain_y, velocity_iterations
-    return end, contacts, jnp.zeros((6,), bool), jnp.zeros((6,), bool)
-
-
-def _resolve(start, end, contacts: Contacts, terrain_y, velocity_iterations):
-    edges = slot_edges(contacts, terrain_y)
-    by_body = lambda x: x.reshape(3, 2)  # noqa: E731
-    fn = lambda s0, s1, sh, old, e: toi.resolve(s0, s1, sh, old, e, velocity_iterations)  # noqa: E731
-    bodies, updates, begin, ended = jax.vmap(fn)(_stack(*start), _stack(*end), shape_data(SHAPES),
-                                                 jax.tree.map(by_body, contacts), edges)
-    per_slot = lambda xs: jnp.stack(xs, axis=1).reshape(6)  # [3 bodies] x 2 slots -> slot order  # noqa: E731
-    changed = per_slot([u[2] for u in updates])
-    values = dict(count=[u[0].count for u in updates], id1=[u[0].id1 for u in updates],
-                  id2=[u[0].id2 for u in updates], **{f: [u[1][k] for u in updates]
-                                                      for k, f in enumerate(("n1", "n2", "t1", "t2"))})
-    contacts = contacts.replace(**{f: jnp.where(changed, per_slot(v), getattr(contacts, f))
-                                   for f, v in values.items()})
-    return tuple(_unstack(bodies, 3)), contacts, begin.reshape(6), ended.reshape(6)

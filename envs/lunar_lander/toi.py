@@ -1,4 +1,4 @@
-"""Box2D 2.3's continuous collision (`b2World::SolveTOI`) for one body against its two terrain-edge slots.
+"""Box2D 2.3's continuous collision (`b2World::SolveTOI`): each body against its two terrain-edge slots.
 
 After the discrete solve a body may have passed into an edge it was not touching at the start of the step.
 Box2D then finds the time of impact alpha in [0, 1) of the swept motion (centre and angle interpolated
@@ -10,6 +10,10 @@ the velocity iterations without warm starting, then integration to the end of th
 Simplifications (measured in benchmarks/results_lunar_lander.md): the separation function of b2TimeOfImpact is
 replaced by the signed core distance between edge and polygon (the same function for the usual corner-on-face
 approach), and each body has at most one TOI event per step.
+
+`solve` runs it for the three bodies after the discrete solve; the rest of the module is its parts: the signed
+distance and the root finder (`time_of_impact`), the cheap test (`may_hit`), one body's event (`_resolve_body`)
+and its sub-step (`_substep`).
 """
 
 from __future__ import annotations
@@ -17,10 +21,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from envs import sparse
 from envs.lunar_lander import contact_solver, geometry as g, stored
-from envs.lunar_lander.body import Body, Shape, integrate, origin
+from envs.lunar_lander.body import SHAPES, Body, Shape, integrate, origin, shape_data
 from envs.lunar_lander.collision import collide_edge_polygon
-from envs.lunar_lander.contacts import carried_impulses
+from envs.lunar_lander.contacts import Contacts, carried_impulses, slot_edges
 
 TARGET = max(g.LINEAR_SLOP, 2 * g.POLYGON_RADIUS - 3 * g.LINEAR_SLOP)
 TOLERANCE = 0.25 * g.LINEAR_SLOP
@@ -117,18 +122,63 @@ def _select(flag, a, b):
     return jax.tree.map(lambda p, q: jnp.where(flag, p, q), a, b)
 
 
-def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterations):
-    """The TOI event (if any) of one body. `slots` holds the body's two contact slots after the discrete solve
-    (Contacts fields of shape `[2]`), `edges` the two slots' ((x1, y1), (x2, y2)) edge ends.
+def _stack(*trees):
+    return jax.tree.map(lambda *x: jnp.stack(x), *trees)
 
-    Returns (body, [(manifold, impulses, changed)] for the two slots, begin [2], end [2]).
+
+def _unstack(tree, n):
+    return [jax.tree.map(lambda x: x[i], tree) for i in range(n)]
+
+
+def solve(start, end, contacts: Contacts, terrain_y, velocity_iterations, airborne: bool = False):
+    """Continuous collision for each body (`_resolve_body`, one trace for all three bodies via padded shapes).
+
+    `start`, `end`: the bodies before and after the discrete solve. Returns (bodies, contacts, begin [6], end [6])
+    with the events of slot 2 * body + j. Only agents whose sweep may hit an edge (`may_hit`, a few per thousand
+    steps) pay for the root finder and the sub-step, also when batched (`envs.sparse.branch`).
+    `airborne` (static): no sweep can reach an edge, so none is tested (or compiled).
     """
-    stacked = jax.tree.map(lambda p, q: jnp.stack([p, q]), edges[0], edges[1])
+    if airborne:
+        return _no_event(start, end, contacts, terrain_y, velocity_iterations)
+    edges = slot_edges(contacts, terrain_y)
+    hit = jax.vmap(lambda s0, s1, sh, e: jax.vmap(lambda e: may_hit(s0, s1, sh, *e))(_stack(*e)))(
+        _stack(*start), _stack(*end), shape_data(SHAPES), edges)
+    return sparse.branch(jnp.any(hit), lambda ops: _resolve(*ops), lambda ops: _no_event(*ops),
+                         (start, end, contacts, terrain_y, velocity_iterations))
+
+
+def _no_event(start, end, contacts: Contacts, terrain_y, velocity_iterations):
+    del start, terrain_y, velocity_iterations
+    return end, contacts, jnp.zeros((6,), bool), jnp.zeros((6,), bool)
+
+
+def _resolve(start, end, contacts: Contacts, terrain_y, velocity_iterations):
+    """`solve` for agents that may have an event: every body's `_resolve_body`, written back to the slots."""
+    edges = slot_edges(contacts, terrain_y)
+    by_body = lambda x: x.reshape(3, 2)  # noqa: E731
+    fn = lambda s0, s1, sh, old, e: _resolve_body(s0, s1, sh, old, e, velocity_iterations)  # noqa: E731
+    bodies, updates, begin, ended = jax.vmap(fn)(_stack(*start), _stack(*end), shape_data(SHAPES),
+                                                 jax.tree.map(by_body, contacts), edges)
+    per_slot = lambda xs: jnp.stack(xs, axis=1).reshape(6)  # [3 bodies] x 2 slots -> slot order  # noqa: E731
+    changed = per_slot([u[2] for u in updates])
+    values = dict(count=[u[0].count for u in updates], id1=[u[0].id1 for u in updates],
+                  id2=[u[0].id2 for u in updates], **{f: [u[1][k] for u in updates]
+                                                      for k, f in enumerate(("n1", "n2", "t1", "t2"))})
+    contacts = contacts.replace(**{f: jnp.where(changed, per_slot(v), getattr(contacts, f))
+                                   for f, v in values.items()})
+    return tuple(_unstack(bodies, 3)), contacts, begin.reshape(6), ended.reshape(6)
+
+
+def _first_impact(start: Body, end: Body, shape: Shape, edges):
+    """The earlier of the two slots' times of impact and the body's manifolds with both edges at that pose.
+
+    Returns (alpha, first, pose (x, y, a), manifolds [2 list]); `first` is True when slot 1's edge is hit first.
+    """
+    stacked = _stack(*edges)
     alphas = jax.vmap(lambda e: time_of_impact(start, end, shape, *e))(stacked)
     alphas = (alphas[0], alphas[1])
     first = alphas[1] <= alphas[0]  # ties: the higher edge, which Box2D lists first
     alpha = jnp.minimum(alphas[0], alphas[1])
-    event = alpha < 1.0
     x = start.x + alpha * (end.x - start.x)
     y = start.y + alpha * (end.y - start.y)
     a = start.a + alpha * (end.a - start.a)
@@ -136,7 +186,17 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
     ox, oy = origin(x, y, cos, sin, shape)
     both = jax.vmap(lambda e: collide_edge_polygon(*e, ox, oy, cos, sin, shape.vertices, shape.normals,
                                                    shape.centroid, shape.count))(stacked)
-    ms = [jax.tree.map(lambda x: x[j], both) for j in range(2)]
+    return alpha, first, (x, y, a), _unstack(both, 2)
+
+
+def _resolve_body(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterations):
+    """The TOI event (if any) of one body. `slots` holds the body's two contact slots after the discrete solve
+    (Contacts fields of shape `[2]`), `edges` the two slots' ((x1, y1), (x2, y2)) edge ends.
+
+    Returns (body, [(manifold, impulses, changed)] for the two slots, begin [2], end [2]).
+    """
+    alpha, first, pose, ms = _first_impact(start, end, shape, edges)
+    event = alpha < 1.0
     hit = jnp.where(first, ms[1].count, ms[0].count) > 0
     # The TOI contact is always re-evaluated; the body's other contact only when the TOI contact touches.
     changed = [event & (hit | (first == (j == 1))) for j in range(2)]
@@ -144,13 +204,26 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
     solve = event & hit
     island = [_select(changed[j], ms[j], ms[j].replace(count=jnp.zeros_like(ms[j].count))) for j in range(2)]
     order = (1, 0)  # solve the TOI contact first: swap when it is slot 0
-
     ordered = [_select(first, island[j], island[1 - j]) for j in order]
+    solved = _substep(ordered, pose, end, shape, (1.0 - alpha) * g.DT, solve, velocity_iterations)
+    body = _select(solve, solved, end)
+    before = [slots.count[j] > 0 for j in range(2)]
+    after = [ms[j].count > 0 for j in range(2)]
+    begin = jnp.stack([changed[j] & after[j] & ~before[j] for j in range(2)])
+    ended = jnp.stack([changed[j] & before[j] & ~after[j] for j in range(2)])
+    return body, [(ms[j], imps[j], changed[j]) for j in range(2)], begin, ended
+
+
+def _substep(manifolds, pose, end: Body, shape: Shape, h, solve, velocity_iterations) -> Body:
+    """The TOI island of one body over the rest of the step, `h` (s), from `pose` (x, y, a) at the time of impact
+    with `end`'s velocities: position correction, velocity iterations without warm starting, integration. The
+    `manifolds` (TOI contact first) are solved in that order; nothing iterates where `solve` is False."""
+    x, y, a = pose
 
     def position_iteration(c):
         i, _, x, y, a = c
         min_sep = jnp.zeros_like(x)
-        for m in ordered:
+        for m in manifolds:
             x, y, a, sep = contact_solver.solve_position(m, x, y, a, shape, TOI_BAUMGARTE)
             min_sep = jnp.minimum(min_sep, sep)
         return i + 1, min_sep >= -1.5 * g.LINEAR_SLOP, x, y, a
@@ -158,7 +231,7 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
     _, _, x, y, a = jax.lax.while_loop(lambda c: (c[0] < TOI_POSITION_ITERATIONS) & ~c[1], position_iteration,
                                        (jnp.int32(0), ~solve, x, y, a))
     cos, sin = jnp.cos(a), jnp.sin(a)
-    cons = [contact_solver.prepare(m, x, y, cos, sin, shape)[0] for m in ordered]
+    cons = [contact_solver.prepare(m, x, y, cos, sin, shape)[0] for m in manifolds]
     one = stored.runtime_one(velocity_iterations)
 
     def velocity_iteration(c):
@@ -177,10 +250,4 @@ def resolve(start: Body, end: Body, shape: Shape, slots, edges, velocity_iterati
     _, _, (vx, vy, w), _ = jax.lax.while_loop(
         lambda c: (c[0] < velocity_iterations) & ~c[1], velocity_iteration,
         (jnp.int32(0), ~solve, (end.vx, end.vy, end.w), tuple((zero, zero, zero, zero) for _ in cons)))
-    solved = integrate(Body(x=x, y=y, a=a, vx=vx, vy=vy, w=w), (1.0 - alpha) * g.DT)
-    body = _select(solve, solved, end)
-    before = [slots.count[j] > 0 for j in range(2)]
-    after = [ms[j].count > 0 for j in range(2)]
-    begin = jnp.stack([changed[j] & after[j] & ~before[j] for j in range(2)])
-    ended = jnp.stack([changed[j] & before[j] & ~after[j] for j in range(2)])
-    return body, [(ms[j], imps[j], changed[j]) for j in range(2)], begin, ended
+    return integrate(Body(x=x, y=y, a=a, vx=vx, vy=vy, w=w), h)
