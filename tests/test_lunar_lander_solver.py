@@ -24,7 +24,7 @@ def _island(state, slots=None):
     manifolds, carried, _, _ = contacts.collide(bodies, state.contacts, state.terrain_y)
     joints = tuple(tuple(state.joint_impulse[k, i] for i in range(4)) for k in range(2))
     args = (bodies, manifolds, carried, joints, (0.0, 0.0), 0.0, -10.0, 180, 60)
-    out = solver.solve(*args) if slots is None else solver._island(*args, slots=slots)
+    out = solver.solve(*args) if slots is None else solver.island(*args, slots=slots)
     return out, jnp.any(carried.count > 0)
 
 

@@ -44,14 +44,27 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
     operands = (bodies, manifolds, contacts, joint_impulses, force, torque, gravity, velocity_iterations,
                 position_iterations)
     if airborne:
-        return _island(*operands, slots=())
-    return sparse.branch(jnp.any(contacts.count > 0), lambda ops: _island(*ops, slots=CONTACT_ORDER),
-                         lambda ops: _island(*ops, slots=()), operands, width=0.5)
+        return island(*operands, slots=())
+    return sparse.branch(jnp.any(contacts.count > 0), lambda ops: island(*ops, slots=CONTACT_ORDER),
+                         lambda ops: island(*ops, slots=()), operands, width=0.5)
 
 
-def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
-            velocity_iterations, position_iterations, slots):
-    """`solve` with the contact `slots` given (in island order); slots left out keep their carried impulses."""
+def island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
+           velocity_iterations, position_iterations, slots):
+    """`solve` for every agent alike, with the contact `slots` given (static, in island order): `solve` passes
+    all of `CONTACT_ORDER`, or none for the agents without contact points. Slots left out keep their carried
+    impulses."""
+    bodies = _apply_forces(bodies, force, torque, gravity)
+    vel, cons, imps, jcons, jimps = _warm_start(bodies, manifolds, contacts, joint_impulses, slots)
+    vel, jimps, imps = _solve_velocities(vel, cons, imps, jcons, jimps, velocity_iterations, slots)
+    contacts = _store_impulses(contacts, cons, imps)
+    moved = [integrate(b.replace(vx=v[0], vy=v[1], w=v[2]), g.DT) for b, v in zip(bodies, vel)]
+    bodies, solved = _solve_positions(moved, manifolds, jcons, position_iterations, slots)
+    return bodies, contacts, jimps, solved
+
+
+def _apply_forces(bodies, force, torque, gravity):
+    """Velocities after one step of gravity (m/s^2) on every body and `force` (N) and `torque` (N m) on the hull."""
     h = g.DT
     hull, leg0, leg1 = bodies
     hull = hull.replace(vx=hull.vx + h * (HULL.inv_mass * force[0]),
@@ -59,9 +72,14 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
                         w=hull.w + h * HULL.inv_i * torque)
     leg0 = leg0.replace(vy=leg0.vy + h * gravity)
     leg1 = leg1.replace(vy=leg1.vy + h * gravity)
-    bodies = (hull, leg0, leg1)
-    rot = [(jnp.cos(b.a), jnp.sin(b.a)) for b in bodies]
+    return hull, leg0, leg1
 
+
+def _warm_start(bodies, manifolds, contacts: Contacts, joint_impulses, slots):
+    """Contact and joint constraints at the start-of-step poses, with the carried impulses applied (contacts,
+    then joints). Returns (velocities [3 list], contact constraints and impulses by slot, joint constraints and
+    impulses [2])."""
+    rot = [(jnp.cos(b.a), jnp.sin(b.a)) for b in bodies]
     vel = [_vel(b) for b in bodies]
     cons, imps = {}, {}
     for s in slots:
@@ -74,7 +92,12 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
     for k in JOINT_ORDER:
         jcons[k], jimps[k] = joint.prepare(k, bodies[0].a, bodies[1 + k].a, jimps[k])
         vel[0], vel[1 + k] = joint.warm_start(jcons[k], jimps[k], vel[0], vel[1 + k])
+    return vel, cons, imps, jcons, jimps
 
+
+def _solve_velocities(vel, cons, imps, jcons, jimps, velocity_iterations, slots):
+    """The velocity iterations: joints, then contacts, in island order. Returns (velocities, joint impulses,
+    contact impulses by slot)."""
     one = stored.runtime_one(velocity_iterations)
 
     def velocity_iteration(_, carry):
@@ -87,18 +110,25 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
             vel[b] = tuple(v)
         return tuple(vel), tuple(jimps), imps
 
-    vel, jimps, imps = jax.lax.fori_loop(0, velocity_iterations, velocity_iteration, (tuple(vel), tuple(jimps), imps))
+    return jax.lax.fori_loop(0, velocity_iterations, velocity_iteration, (tuple(vel), tuple(jimps), imps))
+
+
+def _store_impulses(contacts: Contacts, cons, imps) -> Contacts:
+    """The slots with the velocity solver's accumulated impulses, for the next step's warm start."""
     # Points the velocity solver skipped keep the impulses carried into this step (Box2D stores only solved ones):
     # the second point of a slot not solved as a block, and (all zero) the points of a slot left out.
     solved_imps = [imps.get(s, (contacts.n1[s], contacts.n2[s], contacts.t1[s], contacts.t2[s])) for s in range(6)]
     block = jnp.stack([cons[s].block if s in cons else jnp.bool_(False) for s in range(6)])
-    contacts = contacts.replace(
+    return contacts.replace(
         n1=jnp.stack([i[0] for i in solved_imps]), t1=jnp.stack([i[2] for i in solved_imps]),
         n2=jnp.where(block, jnp.stack([i[1] for i in solved_imps]), contacts.n2),
         t2=jnp.where(block, jnp.stack([i[3] for i in solved_imps]), contacts.t2),
     )
 
-    moved = [integrate(b.replace(vx=v[0], vy=v[1], w=v[2]), h) for b, v in zip(bodies, vel)]
+
+def _solve_positions(moved, manifolds, jcons, position_iterations, slots):
+    """The position iterations (contacts in island order, then joints) on the integrated bodies `moved`, with
+    Box2D's early exit. Returns (bodies, solved)."""
     pos, vel = [(b.x, b.y, b.a) for b in moved], [_vel(b) for b in moved]
 
     def position_iteration(ops, carry):
@@ -126,4 +156,4 @@ def _island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulse
     _, solved, pos = sparse.while_loop(unsolved, position_iteration, (manifolds, jcons, position_iterations),
                                        (jnp.int32(0), jnp.bool_(False), tuple(pos)), together=2, width=32)
     bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))
-    return bodies, contacts, jimps, solved
+    return bodies, solved
