@@ -133,6 +133,16 @@ def _update_flags(flags, begin, end):
     return jnp.where(end, False, jnp.where(begin, True, flags))
 
 
+def _contact_listener(leg_contact, game_over, begin, end):
+    """Gymnasium's contact listener on one batch of Box2D events (`[6]` bool, by slot): each leg's ground flag
+    follows its two slots' events; the hull touching the ground sets `game_over`. Returns (leg_contact, game_over).
+    """
+    leg_contact = jnp.stack([
+        _update_flags(leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
+        for k in range(2)])
+    return leg_contact, game_over | jnp.any(begin[0:2])
+
+
 def advance(state: State, main, side_dir, side, dispersion, force, params: Params, airborne: bool = False):
     """One Gymnasium step after action parsing: wind, engines, world.Step, observation, reward, termination.
 
@@ -149,10 +159,7 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
     hull = _engines(state.hull, main, side_dir, side, dispersion[0], dispersion[1])
     bodies = (hull, state.leg0, state.leg1)
     manifolds, contacts, begin, end = collide(bodies, state.contacts, state.terrain_y, airborne)
-    leg_contact = jnp.stack([
-        _update_flags(state.leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
-        for k in range(2)])
-    game_over = state.game_over | jnp.any(begin[0:2])
+    leg_contact, game_over = _contact_listener(state.leg_contact, state.game_over, begin, end)
 
     joints = tuple(tuple(state.joint_impulse[k, i] for i in range(4)) for k in range(2))
     start = bodies
@@ -161,10 +168,7 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
         params.velocity_iterations, params.position_iterations, airborne)
     bodies, contacts, begin, end = toi.solve(start, bodies, contacts, state.terrain_y, params.velocity_iterations,
                                              airborne)
-    leg_contact = jnp.stack([
-        _update_flags(leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
-        for k in range(2)])
-    game_over = game_over | jnp.any(begin[0:2])
+    leg_contact, game_over = _contact_listener(leg_contact, game_over, begin, end)
 
     quiet = jnp.stack([(b.w * b.w <= params.angular_sleep_tolerance ** 2)
                        & (b.vx * b.vx + b.vy * b.vy <= params.linear_sleep_tolerance ** 2) for b in bodies])
