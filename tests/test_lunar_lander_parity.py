@@ -86,8 +86,8 @@ def jax_run(states, force, dispersion, actions, from_reset, use_heuristic, conti
 def from_draws(draws):
     """(initial states, forces, dispersion `[n, T_MAX, 2]`) for a list of `gym_bridge.draws`."""
     stack = lambda k, dt: jnp.asarray(np.array([d[k] for d in draws], dt))  # noqa: E731
-    states = jax.vmap(E.initial_state)(stack("heights", np.float32), stack("force", np.float32),
-                                       stack("wind_idx", np.int32), stack("torque_idx", np.int32))
+    states = jax.vmap(E.initial_state)(stack("heights", np.float32), stack("wind_idx", np.int32),
+                                       stack("torque_idx", np.int32))
     disp = np.zeros((len(draws), T_MAX, 2), np.float32)
     for i, d in enumerate(draws):
         disp[i, :len(d["dispersion"])] = d["dispersion"][:T_MAX]

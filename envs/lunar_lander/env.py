@@ -194,10 +194,10 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
     return obs, new.replace(prev_shaping=shape), reward.astype(jnp.float32), terminated
 
 
-def initial_state(heights, force, wind_idx, torque_idx) -> State:
+def initial_state(heights, wind_idx, torque_idx) -> State:
     """The world Gymnasium's reset builds before its internal step: bodies at rest at the top of the screen,
-    terrain from the `[12]` raw height draws. (`force` is not part of the state: it acts in the next step.)"""
-    del force
+    terrain from the `[12]` raw height draws. (The initial force is not part of the state: it acts in that step,
+    `advance`'s `force`.)"""
     zero = jnp.float32(0.0)
 
     def body(x, y, a):
@@ -223,7 +223,7 @@ def reset_from_draws(heights, force, wind_idx, torque_idx, params: Params = Para
     H / 2, and one step of the initial push moves them by centimetres, so it compiles without the contact solver.
     """
     zero = jnp.float32(0.0)
-    state = initial_state(heights, force, wind_idx, torque_idx)
+    state = initial_state(heights, wind_idx, torque_idx)
     obs, state, _, _ = advance(state, zero, zero, zero, jnp.zeros((2,), jnp.float32),
                                jnp.asarray(force, jnp.float32), params, airborne=True)
     return obs, state
