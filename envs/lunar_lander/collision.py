@@ -6,9 +6,15 @@ unrolled at trace time, and "pick vertex i" is a chain of `where`s rather than a
 The edge belongs to the static terrain body, whose transform is the identity, so the edge frame is the world frame.
 Contact feature ids are packed like Box2D's `b2ContactFeature.key` (indexA | indexB << 8 | typeA << 16 |
 typeB << 24, type 0 = vertex, 1 = face) so that warm starting matches points exactly as Box2D does.
+
+`collide_edge_polygon` finds the separations and picks the reference face as b2EPCollider does; the two cases,
+the edge's face (`_edge_face`) and a polygon face (`_polygon_face`), are both built and one is selected per agent
+with `where`; `_clipped` clips the incident segment to it and keeps the manifold points.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import chex
 import jax
@@ -83,12 +89,57 @@ def _clip(v0, v1, id0, id1, nx, ny, offset, vertex_index_a):
     return count, first, second, first_id, second_id
 
 
+class _Reference(NamedTuple):
+    """One choice of reference face for the clipping (world frame unless said otherwise).
+
+    incident: the incident segment's two ends; ids: their feature ids as (index_a, index_b, type_a, type_b);
+    face: the reference face's two ends; normal: its outward normal; indices: the reference vertices' indices (the
+    cut feature of a clipped point); plane: (nx, ny, px, py) as the Manifold stores the face (edge frame for the
+    edge, the polygon's body frame for a polygon face).
+    """
+
+    incident: tuple
+    ids: tuple
+    face: tuple
+    normal: tuple
+    indices: tuple
+    plane: tuple
+
+
+def _edge_face(v1, v2, front, nx, ny, vs, ns, count) -> _Reference:
+    """The edge as reference face (b2Manifold::e_faceA), seen from the polygon's side (`front`, normal (nx, ny));
+    the incident face is the polygon face most anti-parallel to the edge normal."""
+    best, best_value = jnp.int32(0), nx * ns[0][0] + ny * ns[0][1]
+    for i in range(1, len(vs)):
+        value = jnp.where(i < count, nx * ns[i][0] + ny * ns[i][1], jnp.inf)
+        best = jnp.where(value < best_value, i, best)
+        best_value = jnp.minimum(value, best_value)
+    i2 = jnp.where(best + 1 < count, best + 1, 0)
+    xs, ys = [v[0] for v in vs], [v[1] for v in vs]
+    rv1 = tuple(jnp.where(front, a, b) for a, b in zip(v1, v2))
+    rv2 = tuple(jnp.where(front, b, a) for a, b in zip(v1, v2))
+    return _Reference(incident=((_pick(best, xs), _pick(best, ys)), (_pick(i2, xs), _pick(i2, ys))),
+                      ids=((0, best, _FACE, _VERTEX), (0, i2, _FACE, _VERTEX)), face=(rv1, rv2), normal=(nx, ny),
+                      indices=(jnp.where(front, 0, 1), jnp.where(front, 1, 0)), plane=(nx, ny) + rv1)
+
+
+def _polygon_face(v1, v2, index, vs, ns, vertices, normals, count) -> _Reference:
+    """Polygon face `index` as reference face (b2Manifold::e_faceB); the incident segment is the edge itself."""
+    j2 = jnp.where(index + 1 < count, index + 1, 0)
+    xs, ys = [v[0] for v in vs], [v[1] for v in vs]
+    plane = tuple(_pick(index, [p[k] for p in normals]) for k in range(2)) + tuple(
+        _pick(index, [p[k] for p in vertices]) for k in range(2))
+    return _Reference(incident=(v1, v2), ids=((0, index, _VERTEX, _FACE), (0, index, _VERTEX, _FACE)),
+                      face=((_pick(index, xs), _pick(index, ys)), (_pick(j2, xs), _pick(j2, ys))),
+                      normal=(_pick(index, [m[0] for m in ns]), _pick(index, [m[1] for m in ns])),
+                      indices=(index, j2), plane=plane)
+
+
 def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid, count=None) -> Manifold:
     """The manifold between edge v1->v2 (world points) and a polygon with body origin (px, py) and rotation
     (cos, sin); `vertices`, `normals`, `centroid` in the body frame. `count` (traced int) is the true vertex
     count of a padded polygon (`body.ShapeData`); None means all vertices are real."""
-    n = len(vertices)
-    count = n if count is None else count
+    count = len(vertices) if count is None else count
     vs = [(cos * x - sin * y + px, sin * x + cos * y + py) for x, y in vertices]
     ns = [(cos * x - sin * y, sin * x + cos * y) for x, y in normals]
     cx = cos * centroid[0] - sin * centroid[1] + px
@@ -115,39 +166,21 @@ def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid, 
         poly_sep = jnp.where(better, s, poly_sep)
     face_a = ~(poly_sep > 0.98 * edge_sep + 0.001)
 
-    # Edge as reference face: the incident face is the polygon face most anti-parallel to the edge normal.
-    best, best_value = jnp.int32(0), nx * ns[0][0] + ny * ns[0][1]
-    for i in range(1, n):
-        value = jnp.where(i < count, nx * ns[i][0] + ny * ns[i][1], jnp.inf)
-        best = jnp.where(value < best_value, i, best)
-        best_value = jnp.minimum(value, best_value)
-    i2 = jnp.where(best + 1 < count, best + 1, 0)
-    xs, ys = [v[0] for v in vs], [v[1] for v in vs]
-    a_ie0, a_ie1 = (_pick(best, xs), _pick(best, ys)), (_pick(i2, xs), _pick(i2, ys))
-    a_rv1 = tuple(jnp.where(front, a, b) for a, b in zip(v1, v2))
-    a_rv2 = tuple(jnp.where(front, b, a) for a, b in zip(v1, v2))
-    a_i1, a_i2 = jnp.where(front, 0, 1), jnp.where(front, 1, 0)
+    ref = jax.tree.map(lambda a, b: jnp.where(face_a, a, b), _edge_face(v1, v2, front, nx, ny, vs, ns, count),
+                       _polygon_face(v1, v2, poly_index, vs, ns, vertices, normals, count))
+    return _clipped(ref, face_a, ~separated, px, py, cos, sin)
 
-    # Polygon face as reference: the incident segment is the edge itself.
-    j2 = jnp.where(poly_index + 1 < count, poly_index + 1, 0)
-    b_rv1 = (_pick(poly_index, xs), _pick(poly_index, ys))
-    b_rv2 = (_pick(j2, xs), _pick(j2, ys))
-    b_rn = (_pick(poly_index, [m[0] for m in ns]), _pick(poly_index, [m[1] for m in ns]))
 
-    sel = lambda a, b: tuple(jnp.where(face_a, p, q) for p, q in zip(a, b))  # noqa: E731
-    ie0, ie1 = sel(a_ie0, v1), sel(a_ie1, v2)
-    id0 = sel((0, best, _FACE, _VERTEX), (0, poly_index, _VERTEX, _FACE))
-    id1 = sel((0, i2, _FACE, _VERTEX), (0, poly_index, _VERTEX, _FACE))
-    rv1, rv2 = sel(a_rv1, b_rv1), sel(a_rv2, b_rv2)
-    rnx, rny = sel((nx, ny), b_rn)
-    ri1, ri2 = jnp.where(face_a, a_i1, poly_index), jnp.where(face_a, a_i2, j2)
-
+def _clipped(ref: _Reference, face_a, touching, px, py, cos, sin) -> Manifold:
+    """The incident segment clipped to the reference face's side planes, points within reach of the face kept
+    (none unless `touching`, the shapes' skins not separated)."""
+    (rv1, rv2), (rnx, rny) = ref.face, ref.normal
     s1x, s1y = rny, -rnx
     off1 = s1x * rv1[0] + s1y * rv1[1]
     off2 = -s1x * rv2[0] - s1y * rv2[1]
-    c1, p0, p1, q0, q1 = _clip(ie0, ie1, id0, id1, s1x, s1y, off1, ri1)
-    c2, p0, p1, q0, q1 = _clip(p0, p1, q0, q1, -s1x, -s1y, off2, ri2)
-    valid = (~separated) & (c1 >= 2) & (c2 >= 2)
+    c1, p0, p1, q0, q1 = _clip(*ref.incident, *ref.ids, s1x, s1y, off1, ref.indices[0])
+    c2, p0, p1, q0, q1 = _clip(p0, p1, q0, q1, -s1x, -s1y, off2, ref.indices[1])
+    valid = touching & (c1 >= 2) & (c2 >= 2)
 
     keep0 = valid & (rnx * (p0[0] - rv1[0]) + rny * (p0[1] - rv1[1]) <= _RADIUS)
     keep1 = valid & (rnx * (p1[0] - rv1[0]) + rny * (p1[1] - rv1[1]) <= _RADIUS)
@@ -166,14 +199,11 @@ def collide_edge_polygon(v1, v2, px, py, cos, sin, vertices, normals, centroid, 
     k0, k1 = key(q0), key(q1)
     # Box2D compacts the kept points: if only the second survives it becomes point 1.
     first = lambda a, b: jnp.where(keep0, a, b)  # noqa: E731
-    local_nx = jnp.where(face_a, rnx, _pick(poly_index, [m[0] for m in normals]))
-    local_ny = jnp.where(face_a, rny, _pick(poly_index, [m[1] for m in normals]))
-    local_px = jnp.where(face_a, rv1[0], _pick(poly_index, [v[0] for v in vertices]))
-    local_py = jnp.where(face_a, rv1[1], _pick(poly_index, [v[1] for v in vertices]))
+    nx, ny, ppx, ppy = ref.plane
     return Manifold(
         count=keep0.astype(jnp.int32) + keep1.astype(jnp.int32),
         face_a=face_a,
-        nx=local_nx, ny=local_ny, px=local_px, py=local_py,
+        nx=nx, ny=ny, px=ppx, py=ppy,
         p1x=first(l0[0], l1[0]), p1y=first(l0[1], l1[1]),
         p2x=l1[0], p2y=l1[1],
         id1=first(k0, k1), id2=k1,
