@@ -1,8 +1,21 @@
 """LunarLander-v3 and LunarLanderContinuous-v3 as pure JAX, following Gymnasium 1.4 on pybox2d (Box2D 2.3).
 
-Modules: `geometry` (the scene's constants), `terrain`, `collision` (edge vs polygon manifold), `contact_solver` and
-`joint` (Box2D 2.3's constraint solvers), `solver` (one world step), `env` (engines, observation, reward, end),
-`gym_bridge` (Gymnasium's random draws and state, for tests), `heuristic` (Gymnasium's controller in JAX).
+Modules, from the scene up to the env:
+
+- `geometry`: the scene's constants (sizes, masses, polygons, Box2D's settings).
+- `terrain`: Gymnasium's terrain heights from its 12 random draws.
+- `body`: the three rigid bodies (hull, two legs), their shapes, and Box2D's clamped position integration.
+- `collision`: the edge-versus-polygon manifold (b2CollideEdgeAndPolygon).
+- `contacts`: the contact slots carried between steps; Box2D's Collide, warm-start matching, begin/end events.
+- `contact_solver`: the contact constraints' velocity and position solver (b2ContactSolver).
+- `joint`: the two revolute joints, with motor and limit (b2RevoluteJoint).
+- `stored`: values the compiled solver stores once instead of XLA recomputing them (speed only, same numbers).
+- `solver`: the island solve of one world step (b2Island::Solve).
+- `toi`: continuous collision after the island solve (b2World::SolveTOI).
+- `env`: Gymnasium's LunarLander on top: engines, wind, observation, reward, termination, reset and step.
+
+Gymnasium parity tools (the bridge to a live Gymnasium env, its heuristic controller, episode replay) live in
+`envs/testing/`.
 
 Simplified: continuous collision (TOI) uses the signed core distance instead of b2TimeOfImpact's separation
 function and allows one TOI event per body and step; the baseline edge at y = 0 is left out; the order of a

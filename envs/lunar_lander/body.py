@@ -1,7 +1,8 @@
 """Rigid bodies of the lander as structure-of-arrays scalars: the hull and the two legs.
 
 Each field is a float32 scalar per agent (`[pop]` under `vmap`). Positions are centres of mass, as in Box2D's
-sweep; `origin` gives the body origin (what `b2Body::GetPosition` returns).
+sweep; `origin` gives the body origin (what `b2Body::GetPosition` returns). `integrate` is Box2D's clamped position
+integration, shared by the island solve (`solver`) and the TOI sub-step (`toi`).
 """
 
 from __future__ import annotations
