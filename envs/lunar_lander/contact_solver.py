@@ -47,6 +47,21 @@ class Constraint:
     i22: jax.Array
 
 
+def _reference_face(m: Manifold, cos, sin, ox, oy):
+    """The manifold's reference face in the world frame at body pose (origin (ox, oy), rotation (cos, sin)): its
+    normal (nx, ny) and point (m). A polygon face (face B) is stored in the body frame, the edge's in the world's."""
+    fx, fy = cos * m.nx - sin * m.ny, sin * m.nx + cos * m.ny
+    nx, ny = jnp.where(m.face_a, m.nx, fx), jnp.where(m.face_a, m.ny, fy)
+    plane_x = jnp.where(m.face_a, m.px, cos * m.px - sin * m.py + ox)
+    plane_y = jnp.where(m.face_a, m.py, sin * m.px + cos * m.py + oy)
+    return nx, ny, plane_x, plane_y
+
+
+def _clip_point(m: Manifold, lx, ly, cos, sin, ox, oy):
+    """Manifold point (lx, ly) in the world frame (m): stored in the body frame for face A, the world's for B."""
+    return jnp.where(m.face_a, cos * lx - sin * ly + ox, lx), jnp.where(m.face_a, sin * lx + cos * ly + oy, ly)
+
+
 def prepare(m: Manifold, x, y, cos, sin, shape: Shape) -> tuple[Constraint, jax.Array, jax.Array]:
     """World manifold and effective masses at the start-of-step pose (InitializeVelocityConstraints).
 
@@ -54,14 +69,10 @@ def prepare(m: Manifold, x, y, cos, sin, shape: Shape) -> tuple[Constraint, jax.
     is solved as 1 point, as Box2D does).
     """
     ox, oy = origin(x, y, cos, sin, shape)
-    fx, fy = cos * m.nx - sin * m.ny, sin * m.nx + cos * m.ny
-    nx, ny = jnp.where(m.face_a, m.nx, fx), jnp.where(m.face_a, m.ny, fy)
-    plane_x = jnp.where(m.face_a, m.px, cos * m.px - sin * m.py + ox)
-    plane_y = jnp.where(m.face_a, m.py, sin * m.px + cos * m.py + oy)
+    nx, ny, plane_x, plane_y = _reference_face(m, cos, sin, ox, oy)
 
     def world_point(lx, ly):
-        clip_x = jnp.where(m.face_a, cos * lx - sin * ly + ox, lx)
-        clip_y = jnp.where(m.face_a, sin * lx + cos * ly + oy, ly)
+        clip_x, clip_y = _clip_point(m, lx, ly, cos, sin, ox, oy)
         depth = _R - ((clip_x - plane_x) * nx + (clip_y - plane_y) * ny)
         ax, ay = clip_x + depth * nx, clip_y + depth * ny  # on the reference face's skin
         bx, by = clip_x - _R * nx, clip_y - _R * ny  # on the incident shape's skin
@@ -162,12 +173,8 @@ def solve_position(m: Manifold, x, y, a, shape: Shape, baumgarte: float = g.BAUM
     for j, (lx, ly) in enumerate(((m.p1x, m.p1y), (m.p2x, m.p2y))):
         cos, sin = jnp.cos(a), jnp.sin(a)
         ox, oy = origin(x, y, cos, sin, shape)
-        fnx, fny = cos * m.nx - sin * m.ny, sin * m.nx + cos * m.ny
-        nx, ny = jnp.where(m.face_a, m.nx, fnx), jnp.where(m.face_a, m.ny, fny)
-        plane_x = jnp.where(m.face_a, m.px, cos * m.px - sin * m.py + ox)
-        plane_y = jnp.where(m.face_a, m.py, sin * m.px + cos * m.py + oy)
-        clip_x = jnp.where(m.face_a, cos * lx - sin * ly + ox, lx)
-        clip_y = jnp.where(m.face_a, sin * lx + cos * ly + oy, ly)
+        nx, ny, plane_x, plane_y = _reference_face(m, cos, sin, ox, oy)
+        clip_x, clip_y = _clip_point(m, lx, ly, cos, sin, ox, oy)
         sep = (clip_x - plane_x) * nx + (clip_y - plane_y) * ny - _R - _R
         nx, ny = jnp.where(m.face_a, nx, -nx), jnp.where(m.face_a, ny, -ny)
         rx, ry = clip_x - x, clip_y - y
