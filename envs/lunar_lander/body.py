@@ -1,7 +1,8 @@
 """Rigid bodies of the lander as structure-of-arrays scalars: the hull and the two legs.
 
 Each field is a float32 scalar per agent (`[pop]` under `vmap`). Positions are centres of mass, as in Box2D's
-sweep; `origin` gives the body origin (what `b2Body::GetPosition` returns).
+sweep; `origin` gives the body origin (what `b2Body::GetPosition` returns). `integrate` is Box2D's clamped position
+integration, shared by the island solve (`solver`) and the TOI sub-step (`toi`).
 """
 
 from __future__ import annotations
@@ -80,6 +81,7 @@ HULL = Shape(inv_mass=g.HULL_INV_MASS, inv_i=g.HULL_INV_I, local_center=g.HULL_L
              friction=g.HULL_FRICTION)
 LEG = Shape(inv_mass=g.LEG_INV_MASS, inv_i=g.LEG_INV_I, local_center=(0.0, 0.0), vertices=g.LEG_VERTICES,
             normals=g.LEG_NORMALS, centroid=g.LEG_CENTROID, friction=g.LEG_FRICTION)
+SHAPES = (HULL, LEG, LEG)  # body order: hull, legs[0], legs[1]
 
 
 def origin(x, y, cos, sin, shape: Shape):
@@ -90,5 +92,16 @@ def origin(x, y, cos, sin, shape: Shape):
     return x - (cos * lx - sin * ly), y - (sin * lx + cos * ly)
 
 
-def rotation(a):
-    return jnp.cos(a), jnp.sin(a)
+def integrate(body: Body, h) -> Body:
+    """Box2D's position integration over `h` seconds: the velocities clamped so that one step moves the body at
+    most `MAX_TRANSLATION` (m) and turns it at most `MAX_ROTATION` (rad), then x += h v. Returns the moved body
+    with its clamped velocities."""
+    vx, vy, w = body.vx, body.vy, body.w
+    tx, ty = h * vx, h * vy
+    t2 = tx * tx + ty * ty
+    big = t2 > g.MAX_TRANSLATION ** 2
+    ratio = g.MAX_TRANSLATION / jnp.sqrt(jnp.where(big, t2, 1.0))
+    vx, vy = jnp.where(big, vx * ratio, vx), jnp.where(big, vy * ratio, vy)
+    r = h * w
+    w = jnp.where(r * r > g.MAX_ROTATION ** 2, w * (g.MAX_ROTATION / jnp.abs(r)), w)
+    return Body(x=body.x + h * vx, y=body.y + h * vy, a=body.a + h * w, vx=vx, vy=vy, w=w)

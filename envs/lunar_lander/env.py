@@ -17,8 +17,9 @@ import chex
 import jax
 import jax.numpy as jnp
 
-from envs.lunar_lander import geometry as g, solver, terrain
+from envs.lunar_lander import geometry as g, solver, terrain, toi
 from envs.lunar_lander.body import HULL, Body, origin
+from envs.lunar_lander.contacts import Contacts, collide, empty_contacts
 
 MAIN_ENGINE_POWER = 13.0
 SIDE_ENGINE_POWER = 0.6
@@ -61,7 +62,7 @@ class State:
     leg0: Body
     leg1: Body
     joint_impulse: jax.Array
-    contacts: solver.Contacts
+    contacts: Contacts
     leg_contact: jax.Array
     game_over: jax.Array
     sleep_time: jax.Array
@@ -132,6 +133,16 @@ def _update_flags(flags, begin, end):
     return jnp.where(end, False, jnp.where(begin, True, flags))
 
 
+def _contact_listener(leg_contact, game_over, begin, end):
+    """Gymnasium's contact listener on one batch of Box2D events (`[6]` bool, by slot): each leg's ground flag
+    follows its two slots' events; the hull touching the ground sets `game_over`. Returns (leg_contact, game_over).
+    """
+    leg_contact = jnp.stack([
+        _update_flags(leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
+        for k in range(2)])
+    return leg_contact, game_over | jnp.any(begin[0:2])
+
+
 def advance(state: State, main, side_dir, side, dispersion, force, params: Params, airborne: bool = False):
     """One Gymnasium step after action parsing: wind, engines, world.Step, observation, reward, termination.
 
@@ -147,23 +158,17 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
 
     hull = _engines(state.hull, main, side_dir, side, dispersion[0], dispersion[1])
     bodies = (hull, state.leg0, state.leg1)
-    manifolds, contacts, begin, end = solver.collide(bodies, state.contacts, state.terrain_y, airborne)
-    leg_contact = jnp.stack([
-        _update_flags(state.leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
-        for k in range(2)])
-    game_over = state.game_over | jnp.any(begin[0:2])
+    manifolds, contacts, begin, end = collide(bodies, state.contacts, state.terrain_y, airborne)
+    leg_contact, game_over = _contact_listener(state.leg_contact, state.game_over, begin, end)
 
     joints = tuple(tuple(state.joint_impulse[k, i] for i in range(4)) for k in range(2))
     start = bodies
     bodies, contacts, joints, solved = solver.solve(
         bodies, manifolds, contacts, joints, (force[0] + wind, force[1]), torque, params.gravity,
         params.velocity_iterations, params.position_iterations, airborne)
-    bodies, contacts, begin, end = solver.solve_toi(start, bodies, contacts, state.terrain_y,
-                                                    params.velocity_iterations, airborne)
-    leg_contact = jnp.stack([
-        _update_flags(leg_contact[k], jnp.any(begin[2 + 2 * k:4 + 2 * k]), jnp.any(end[2 + 2 * k:4 + 2 * k]))
-        for k in range(2)])
-    game_over = game_over | jnp.any(begin[0:2])
+    bodies, contacts, begin, end = toi.solve(start, bodies, contacts, state.terrain_y, params.velocity_iterations,
+                                             airborne)
+    leg_contact, game_over = _contact_listener(leg_contact, game_over, begin, end)
 
     quiet = jnp.stack([(b.w * b.w <= params.angular_sleep_tolerance ** 2)
                        & (b.vx * b.vx + b.vy * b.vy <= params.linear_sleep_tolerance ** 2) for b in bodies])
@@ -189,10 +194,10 @@ def advance(state: State, main, side_dir, side, dispersion, force, params: Param
     return obs, new.replace(prev_shaping=shape), reward.astype(jnp.float32), terminated
 
 
-def initial_state(heights, force, wind_idx, torque_idx) -> State:
+def initial_state(heights, wind_idx, torque_idx) -> State:
     """The world Gymnasium's reset builds before its internal step: bodies at rest at the top of the screen,
-    terrain from the `[12]` raw height draws. (`force` is not part of the state: it acts in the next step.)"""
-    del force
+    terrain from the `[12]` raw height draws. (The initial force is not part of the state: it acts in that step,
+    `advance`'s `force`.)"""
     zero = jnp.float32(0.0)
 
     def body(x, y, a):
@@ -203,7 +208,7 @@ def initial_state(heights, force, wind_idx, torque_idx) -> State:
     legs = [body(g.W / 2 - i * 20 / g.SCALE, g.H, i * 0.05) for i in g.LEG_SIGN]
     return State(
         hull=hull, leg0=legs[0], leg1=legs[1], joint_impulse=jnp.zeros((2, 4), jnp.float32),
-        contacts=solver.empty_contacts(), leg_contact=jnp.zeros((2,), bool), game_over=jnp.bool_(False),
+        contacts=empty_contacts(), leg_contact=jnp.zeros((2,), bool), game_over=jnp.bool_(False),
         sleep_time=jnp.zeros((3,), jnp.float32), awake=jnp.bool_(True), prev_shaping=zero,
         terrain_y=terrain.smooth(jnp.asarray(heights, jnp.float32)),
         wind_idx=jnp.asarray(wind_idx, jnp.int32), torque_idx=jnp.asarray(torque_idx, jnp.int32),
@@ -218,7 +223,7 @@ def reset_from_draws(heights, force, wind_idx, torque_idx, params: Params = Para
     H / 2, and one step of the initial push moves them by centimetres, so it compiles without the contact solver.
     """
     zero = jnp.float32(0.0)
-    state = initial_state(heights, force, wind_idx, torque_idx)
+    state = initial_state(heights, wind_idx, torque_idx)
     obs, state, _, _ = advance(state, zero, zero, zero, jnp.zeros((2,), jnp.float32),
                                jnp.asarray(force, jnp.float32), params, airborne=True)
     return obs, state
