@@ -36,7 +36,7 @@ from jax.sharding import Mesh, PartitionSpec as P  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from envs.lunar_lander import env as E  # noqa: E402
-from envs.lunar_lander import gym_bridge, heuristic, replay  # noqa: E402
+from envs.testing import lunar_lander_gym, lunar_lander_heuristic, lunar_lander_replay  # noqa: E402
 
 
 def make_rollout(steps: int, chunk: int = 0):
@@ -52,7 +52,7 @@ def make_rollout(steps: int, chunk: int = 0):
 
         def body(carry, t):
             obs, state, done, count = carry
-            action = jax.vmap(heuristic.discrete)(obs)
+            action = jax.vmap(lunar_lander_heuristic.discrete)(obs)
             step_keys = jax.vmap(lambda k: jax.random.fold_in(k, t))(keys)
             obs, state, _, terminated, truncated = jax.vmap(E.step_discrete, in_axes=(0, 0, 0, None))(
                 step_keys, state, action, params)
@@ -108,11 +108,12 @@ def time_gym(policy: str, seconds: float):
 
 def fidelity(seeds, params_list):
     """Outcome agreement with Gymnasium's heuristic episodes for each Params (one compiled replay)."""
-    ref = np.array([gym_bridge.gym_episode(s) for s in seeds])
-    draws = [gym_bridge.draws(s, 1000) for s in seeds]
+    ref = np.array([lunar_lander_gym.gym_episode(s) for s in seeds])
+    draws = [lunar_lander_gym.draws(s, 1000) for s in seeds]
     stack = lambda k: jnp.asarray(np.stack([d[k] for d in draws]))  # noqa: E731
-    run = jax.jit(jax.vmap(lambda h, f, d, p: replay.episode(heuristic.discrete, h, f, 0, 0, d, p, False),
-                           in_axes=(0, 0, 0, None)))
+    run = jax.jit(jax.vmap(
+        lambda h, f, d, p: lunar_lander_replay.episode(lunar_lander_heuristic.discrete, h, f, 0, 0, d, p, False),
+        in_axes=(0, 0, 0, None)))
     out = []
     for params in params_list:
         ret, _, code = run(stack("heights"), stack("force"), stack("dispersion"), params)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from envs.lunar_lander import env as E
-from envs.lunar_lander import gym_bridge, heuristic, replay
+from envs.testing import lunar_lander_gym, lunar_lander_heuristic, lunar_lander_replay
 
 BATCH = 128
 T_MAX = 1001  # the reset step + TimeLimit's 1000 steps
@@ -40,20 +40,20 @@ def _run_one(state, force, dispersion, actions, from_reset, use_heuristic, conti
     def body(c):
         t, _, obs, state, ret, code, reward, terminated = c
         resetting = from_reset & (t == 0)
-        own = jnp.where(continuous, heuristic.continuous(obs),
-                        jnp.stack([heuristic.discrete(obs).astype(jnp.float32), 0.0]))
+        own = jnp.where(continuous, lunar_lander_heuristic.continuous(obs),
+                        jnp.stack([lunar_lander_heuristic.discrete(obs).astype(jnp.float32), 0.0]))
         action = jnp.where(resetting, 0.0, jnp.where(use_heuristic, own, actions[t]))
         push = jnp.where(resetting, force, 0.0)
         obs, state, reward, terminated = E.advance(state, *_powers(action, continuous), dispersion[t], push, params)
         state = state.replace(time=state.time + jnp.where(resetting, 0, 1))
         truncated = state.time >= params.max_steps
         ended = ~resetting & (terminated | truncated)
-        code = jnp.where(ended, replay.outcome(state, terminated), code)
+        code = jnp.where(ended, lunar_lander_replay.outcome(state, terminated), code)
         ret = ret + jnp.where(resetting, 0.0, reward)
         return t + 1, ended, obs, state, ret, code, reward, terminated
 
     init = (jnp.int32(0), jnp.bool_(False), jnp.zeros((8,), jnp.float32), state, jnp.float32(0.0),
-            jnp.int32(replay.TRUNCATED), jnp.float32(0.0), jnp.bool_(False))
+            jnp.int32(lunar_lander_replay.TRUNCATED), jnp.float32(0.0), jnp.bool_(False))
     t, _, obs, _, ret, code, reward, terminated = jax.lax.while_loop(cond, body, init)
     return dict(length=t - from_reset.astype(jnp.int32), obs=obs, ret=ret, code=code, reward=reward,
                 terminated=terminated)
@@ -84,7 +84,7 @@ def jax_run(states, force, dispersion, actions, from_reset, use_heuristic, conti
 
 
 def from_draws(draws):
-    """(initial states, forces, dispersion `[n, T_MAX, 2]`) for a list of `gym_bridge.draws`."""
+    """(initial states, forces, dispersion `[n, T_MAX, 2]`) for a list of `lunar_lander_gym.draws`."""
     stack = lambda k, dt: jnp.asarray(np.array([d[k] for d in draws], dt))  # noqa: E731
     states = jax.vmap(E.initial_state)(stack("heights", np.float32), stack("force", np.float32),
                                        stack("wind_idx", np.int32), stack("torque_idx", np.int32))
@@ -101,7 +101,7 @@ def from_draws(draws):
 def check_reset(seeds):
     import gymnasium as gym
 
-    states, force, disp = from_draws([gym_bridge.draws(s, 0) for s in seeds])
+    states, force, disp = from_draws([lunar_lander_gym.draws(s, 0) for s in seeds])
     out = jax_run(states, force, disp, np.zeros_like(disp), True, False, False, False, 1)
     env = gym.make("LunarLander-v3")
     ref = np.stack([env.reset(seed=s)[0] for s in seeds])
@@ -149,8 +149,8 @@ def check_one_step(transitions_by_mode):
 def _transitions(n_heuristic, n_random, every):
     modes = []
     for continuous in (False, True):
-        h = gym_bridge.collect_transitions(range(n_heuristic), "heuristic", continuous, every=every)
-        r = gym_bridge.collect_transitions(range(100, 100 + n_random), "random", continuous, every=every)
+        h = lunar_lander_gym.collect_transitions(range(n_heuristic), "heuristic", continuous, every=every)
+        r = lunar_lander_gym.collect_transitions(range(100, 100 + n_random), "random", continuous, every=every)
         modes.append((continuous, h + r))
     return modes
 
@@ -174,8 +174,8 @@ def replay_stats(modes):
     """Gymnasium's heuristic episodes and their JAX replays for [(seeds, continuous, wind)], in one batch."""
     draws, flags, refs = [], [], []
     for seeds, continuous, wind in modes:
-        refs.append(np.array([gym_bridge.gym_episode(s, continuous, wind) for s in seeds]))
-        draws += [gym_bridge.draws(s, T_MAX, wind) for s in seeds]
+        refs.append(np.array([lunar_lander_gym.gym_episode(s, continuous, wind) for s in seeds]))
+        draws += [lunar_lander_gym.draws(s, T_MAX, wind) for s in seeds]
         flags += [(continuous, wind)] * len(seeds)
     states, force, disp = from_draws(draws)
     flags = np.array(flags)
@@ -188,7 +188,8 @@ def replay_stats(modes):
         stats.append(dict(
             n=len(ref), agree=float(np.mean(code == ref[:, 2])),
             ret_gym=float(ref[:, 0].mean()), ret_jax=float(ret.mean()),
-            land_gym=float(np.mean(ref[:, 2] == replay.LANDED)), land_jax=float(np.mean(code == replay.LANDED)),
+            land_gym=float(np.mean(ref[:, 2] == lunar_lander_replay.LANDED)),
+            land_jax=float(np.mean(code == lunar_lander_replay.LANDED)),
             len_gym=float(ref[:, 1].mean()), len_jax=float(length.mean())))
     return stats
 

@@ -9,12 +9,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.lunar_lander import gym_bridge, solver
+from envs.lunar_lander import solver
+from envs.testing import lunar_lander_gym
 
 
 def _states():
     """Gymnasium's states along two heuristic episodes, every 8th step: flight, touchdown, resting on the legs."""
-    transitions = gym_bridge.collect_transitions(range(2), "heuristic", every=8)
+    transitions = lunar_lander_gym.collect_transitions(range(2), "heuristic", every=8)
     return jax.tree.map(lambda *x: jnp.stack(x), *[t[0] for t in transitions])
 
 

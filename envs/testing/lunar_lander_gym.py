@@ -107,7 +107,7 @@ def state_from_gym(env, sleep_time=(0.0, 0.0, 0.0), time: int = 0):
 
 
 def gym_episode(seed: int, continuous: bool = False, enable_wind: bool = False):
-    """Gymnasium's own heuristic episode: (return, length, outcome code as in `replay`)."""
+    """Gymnasium's own heuristic episode: (return, length, outcome code as in `lunar_lander_replay`)."""
     import gymnasium as gym
     from gymnasium.envs.box2d.lunar_lander import heuristic
 
