@@ -42,13 +42,20 @@ def test_inversion_reverses_exactly_one_block(genomes):
 
 
 def test_swap_with_two_picked_genes_is_one_swap():
-    genome = jnp.arange(10, dtype=jnp.float32)[None]
-    for seed in range(20):
-        out = np.asarray(mutation_ops.swap(jax.random.key(seed), genome, 0.2, 0.0, 1.0))[0]
-        moved = np.flatnonzero(out != np.arange(10))
-        assert len(moved) in (0, 2, 3, 4, 5, 6, 7, 8, 9, 10)
+    """Rate 0.2 on 10 genes: each of 256 rows picks Binomial(10, 0.2) genes, exactly two in ~30% of them; those
+    rows must show a plain swap of the two."""
+    rows = 256
+    genome = jnp.tile(jnp.arange(10, dtype=jnp.float32), (rows, 1))
+    out = np.asarray(mutation_ops.swap(jax.random.key(0), genome, 0.2, 0.0, 1.0))
+    swaps = 0
+    for row in out:
+        np.testing.assert_array_equal(np.sort(row), np.arange(10))  # a permutation of the genes
+        moved = np.flatnonzero(row != np.arange(10))
+        assert len(moved) != 1  # a picked gene moves only with another one
         if len(moved) == 2:
-            assert out[moved[0]] == moved[1] and out[moved[1]] == moved[0]
+            assert row[moved[0]] == moved[1] and row[moved[1]] == moved[0]
+            swaps += 1
+    assert swaps >= 40  # the case occurs: 78 rows with this key (77 expected)
 
 
 def test_random_reset_stays_in_the_init_range(key):
