@@ -27,12 +27,27 @@ def test_schedule_starts_at_init_and_ends_at_its_documented_value(kind):
     assert np.all(np.diff(values) <= 1e-7)  # never increases
 
 
-def test_schedules_take_traced_parameters_for_sweeps():
-    inits = jnp.array([0.2, 0.5, 0.8])
-    rates = jnp.array([0.1, 0.3, 0.5])
-    for kind in KINDS:
-        values = jax.vmap(lambda i, r: make_schedule(kind, i, r, 10)(5))(inits, rates)
-        assert values.shape == (3,)
+FORMULA = {  # the module table's value at progress p
+    "constant": lambda init, rate, p: init,
+    "linear": lambda init, rate, p: init * (1 - p),
+    "exponential": lambda init, rate, p: init * rate**p,
+    "gaussian": lambda init, rate, p: init * math.exp(-p**2 / (2 * rate**2)),
+}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_schedules_take_traced_parameters_for_sweeps(kind):
+    """vmapped over (init, rate), each element is the schedule of that element's concrete Python floats, and the
+    module table's value."""
+    inits, rates, counts = [0.2, 0.5, 0.8], [0.1, 0.3, 0.5], [0, 3, 5, 10, 14]
+    for count in counts:
+        traced = np.asarray(jax.vmap(lambda i, r: make_schedule(kind, i, r, 10)(count))(jnp.array(inits),
+                                                                                      jnp.array(rates)))
+        assert traced.shape == (3,)
+        concrete = [float(make_schedule(kind, i, r, 10)(count)) for i, r in zip(inits, rates)]
+        table = [FORMULA[kind](i, r, min(count / 10, 1.0)) for i, r in zip(inits, rates)]
+        np.testing.assert_allclose(traced, concrete, rtol=1e-6, atol=1e-7, err_msg=f"count {count}")
+        np.testing.assert_allclose(traced, table, rtol=1e-5, atol=1e-7, err_msg=f"count {count}")
 
 
 def test_sharing_lowers_duplicates_and_leaves_isolated_agents_unchanged(key):
