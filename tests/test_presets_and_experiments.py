@@ -82,11 +82,33 @@ def test_paper_preset_inherits_no_tuned_algorithm_choice(env_id):
         settings.resolve("CartPole-v1", preset="paper"))
 
 
+def _study_build(env_id, overrides):
+    """(resolved settings, built GA objects as one hashable tuple) of the paper preset with `overrides`."""
+    resolved = settings.resolve(env_id, preset="paper", overrides=overrides)
+    config, params, termination = settings.build(resolved, envs.make(env_id))
+    return resolved, (config, tuple(float(x) for x in jax.tree.leaves(params)), termination)
+
+
 def test_every_study_resolves_on_its_env():
+    """Every variant of every study builds on its env; each override is in the resolved settings and reaches the
+    built GA objects (dropping one that changes a setting changes what is built); a study's variants build
+    different runs."""
     for study in STUDIES.values():
-        for variant in study.variants.values():
-            resolved = settings.resolve(study.env_id, preset="paper", overrides={**study.base, **variant})
-            settings.build(resolved, envs.make(study.env_id))
+        builds = []
+        for label, variant in study.variants.items():
+            overrides = {**study.base, **variant}
+            resolved, built = _study_build(study.env_id, overrides)
+            builds.append(built)
+            for key, value in overrides.items():
+                where = f"{study.name} / {label}: {key} = {value!r}"
+                assert resolved[key] == value, where
+                try:
+                    dropped, without = _study_build(study.env_id, {k: v for k, v in overrides.items() if k != key})
+                except ValueError:
+                    continue  # without it the variant does not validate: it is used
+                if dropped[key] != value:
+                    assert without != built, f"{where} does not reach the built config / params / termination"
+        assert len(set(builds)) == len(builds), f"{study.name}: two variants build the same run"
 
 
 def test_experiment_command_writes_csv_png_and_summary(tmp_path, capsys):
