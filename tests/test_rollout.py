@@ -24,9 +24,23 @@ def _same(a, b):
         np.testing.assert_array_equal(np.asarray(getattr(a, field)), np.asarray(getattr(b, field)), err_msg=field)
 
 
+def _pumping_cars(spec, n):
+    """`n` genomes of the energy-pumping MountainCar policy: push in the direction of the velocity (hidden unit 0
+    = tanh(10 v), logits (-h, 0, h)). They reach the goal in 86-179 steps, depending on the start."""
+    w1 = np.zeros((spec.obs_size, 8), np.float32)
+    w1[1, 0] = 10.0
+    w2 = np.zeros((8, 3), np.float32)
+    w2[0] = (-1.0, 0.0, 1.0)
+    genome = np.concatenate([w1.ravel(), np.zeros(8), w2.ravel(), np.zeros(3)]).astype(np.float32)
+    assert genome.size == spec.num_params
+    return np.tile(genome, (n, 1))
+
+
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0"])
 def test_compaction_chunks_and_sharding_change_no_result(env_id):
     env, spec, genomes = _population(env_id, 256)
+    if env_id == "MountainCar-v0":  # random cars all time out: 240 pumping cars end first, 16 random ones run on
+        genomes = np.concatenate([_pumping_cars(spec, 240), np.asarray(genomes[:16])])
 
     def run(**kw):
         return jax.jit(lambda k, g: evaluate(k, g, env, spec, episodes=3, **kw))(jax.random.key(1), genomes)
@@ -38,8 +52,12 @@ def test_compaction_chunks_and_sharding_change_no_result(env_id):
     mesh = default_mesh(256)
     assert mesh is not None and mesh.size == 2
     _same(plain, run(mesh=mesh))
+    # Most agents' episodes end before the longest (the default compaction shrinks at 1/8 still running), so
+    # compaction, with the same results, computes strictly fewer steps.
+    lengths = np.asarray(plain.lengths)
+    assert np.mean(lengths < lengths.max()) > 7 / 8
     compacted, masked = int(run().computed_steps.sum()), int(plain.computed_steps.sum())
-    assert compacted < masked if env_id == "CartPole-v1" else compacted <= masked  # random cars all time out
+    assert compacted < masked
     skipped = run(compaction=(), skip_done=True)
     assert int(skipped.computed_steps.sum()) == int(skipped.real_steps.sum())
 
