@@ -45,7 +45,7 @@ def state_from_gym(env, sleep_time=(0.0, 0.0, 0.0), time: int = 0):
     """
     import jax.numpy as jnp
 
-    from envs.lunar_lander import solver
+    from envs.lunar_lander.contacts import Contacts
     from envs.lunar_lander.env import State
 
     u = env.unwrapped
@@ -86,7 +86,7 @@ def state_from_gym(env, sleep_time=(0.0, 0.0, 0.0), time: int = 0):
             ids[s, p] = pt.id.key
             imp[s, p] = pt.normalImpulse
             imp[s, 2 + p] = pt.tangentImpulse
-    contacts = solver.Contacts(
+    contacts = Contacts(
         edge=jnp.asarray(edge), count=jnp.asarray(count), id1=jnp.asarray(ids[:, 0]), id2=jnp.asarray(ids[:, 1]),
         n1=jnp.asarray(imp[:, 0]), n2=jnp.asarray(imp[:, 1]), t1=jnp.asarray(imp[:, 2]), t2=jnp.asarray(imp[:, 3]))
 
@@ -107,7 +107,7 @@ def state_from_gym(env, sleep_time=(0.0, 0.0, 0.0), time: int = 0):
 
 
 def gym_episode(seed: int, continuous: bool = False, enable_wind: bool = False):
-    """Gymnasium's own heuristic episode: (return, length, outcome code as in `replay`)."""
+    """Gymnasium's own heuristic episode: (return, length, outcome code as in `lunar_lander_replay`)."""
     import gymnasium as gym
     from gymnasium.envs.box2d.lunar_lander import heuristic
 
