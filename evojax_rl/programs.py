@@ -106,29 +106,26 @@ class Queued:
                                   evaluation.episodes)
             return finish(s, stats, config, p, task)
 
-        _, queue, step_cap = jax.eval_shape(prepare, state)
-        sums, computed = jax.eval_shape(evaluate, queue, state.population, step_cap)
-        metrics = jax.eval_shape(tell, state, sums, computed, params)[1]
         if task.mesh is None:
             self.split = None
-            programs = [jax.jit(f) for f in (prepare, evaluate, tell)]
+            jitted = [jax.jit(f) for f in (prepare, evaluate, tell)]
         else:
+            # Shardings as pytree prefixes: one sharding for every leaf below it, so no program is traced just
+            # to learn its output's structure (tracing the env step is most of a warm start).
             self.split = NamedSharding(task.mesh, PartitionSpec(POP_AXIS))
             every = NamedSharding(task.mesh, PartitionSpec())
             on_state = state_shardings(state, config.pop_size, task.mesh)
             state = jax.device_put(state, on_state)
-            split = lambda tree: jax.tree.map(lambda _: self.split, tree)  # noqa: E731
-            programs = [
-                jax.jit(prepare, in_shardings=(on_state,), out_shardings=(on_state, split(queue), every)),
-                jax.jit(evaluate, in_shardings=(split(queue), self.split, every),
-                        out_shardings=(split(sums), self.split)),
-                jax.jit(tell, in_shardings=(on_state, split(sums), self.split, replicated(params, task.mesh)),
-                        out_shardings=(on_state, replicated(metrics, task.mesh))),
-            ]
+            jitted = [jax.jit(prepare, in_shardings=(on_state,), out_shardings=(on_state, self.split, every)),
+                      jax.jit(evaluate, in_shardings=(self.split, self.split, every), out_shardings=self.split),
+                      jax.jit(tell, in_shardings=(on_state, self.split, self.split, every),
+                              out_shardings=(on_state, every))]
         self.state = state
+        prepared = jitted[0].lower(state)
+        _, queue, step_cap = prepared.out_info
+        evaluated = jitted[1].lower(queue, state.population, step_cap)
         candidates_shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
-        self._lowered = (programs[0].lower(state), programs[1].lower(queue, state.population, step_cap),
-                         programs[2].lower(state, sums, computed, params),
+        self._lowered = (prepared, evaluated, jitted[2].lower(state, *evaluated.out_info, params),
                          jax.jit(self._champion_inputs).lower(jax.random.key(0), candidates_shape))
 
     def _champion_inputs(self, key, genomes):
