@@ -58,11 +58,16 @@ def episode_queue(keys: jax.Array, agents: int, episodes: int, chunk: int, commo
                  lane=jnp.arange(items, dtype=jnp.int32) % per_chunk, count=jnp.full((1,), items, jnp.int32))
 
 
+def lanes(agents: int, episodes: int, chunk: int, devices: int = 1) -> int:
+    """Lanes per device of `population_queue`'s queue: its chunk of agents (at most a device's share) x episodes."""
+    return min(chunk, agents // devices) * episodes
+
+
 def population_queue(key: jax.Array, agents: int, episodes: int, chunk: int, common: bool,
-                     devices: int = 1) -> tuple[Queue, int]:
+                     devices: int = 1) -> Queue:
     """The queue of `agents` genomes split evenly over `devices` (each device's share back to back, agents
-    numbered from 0 on each device), and the lanes per device: what `rollout.evaluate(..., refill=True)` plays
-    for `key`. Devices after the first fold their index into `key` unless `common`."""
+    numbered from 0 on each device): what `rollout.evaluate(..., refill=True)` plays for `key` over `lanes(...)`
+    lanes per device. Devices after the first fold their index into `key` unless `common`."""
     local = agents // devices
     chunk = min(chunk, local)
     chunks = -(-local // chunk)
@@ -73,7 +78,7 @@ def population_queue(key: jax.Array, agents: int, episodes: int, chunk: int, com
         return episode_queue(keys, local, episodes, chunk, common)
 
     shares = [one(device) for device in range(devices)]
-    return jax.tree.map(lambda *xs: jnp.concatenate(xs), *shares), chunk * episodes
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs), *shares)
 
 
 def per_agent(sums: dict, agents: int, episodes: int) -> tuple[jax.Array, ...]:

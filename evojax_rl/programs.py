@@ -23,7 +23,7 @@ from evojax_rl import episode_queue
 from evojax_rl.evaluation import EvalConfig, Task, horizon
 from evojax_rl.ga import GAConfig, GAParams, GAState
 from evojax_rl.generation import finish, generation_step, split_key
-from evojax_rl.rollout import episode_returns, rollout_stats
+from evojax_rl.rollout import episode_returns, returns_chunk, rollout_stats
 from evojax_rl.sharding import POP_AXIS, pad_rows, replicated, state_shardings
 
 
@@ -86,14 +86,14 @@ class Queued:
         local = config.pop_size // self.devices
         if -(-(candidates + 1) // self.devices) > local:
             raise ValueError(f"eval.candidates: {candidates} is not allowed; allowed: < pop ({config.pop_size})")
-        lanes = min(evaluation.chunk, local) * evaluation.episodes
+        lanes = episode_queue.lanes(config.pop_size, evaluation.episodes, evaluation.chunk, self.devices)
         env_params = task.env.default_params if task.env_params is None else task.env_params
         self.capacity = local * evaluation.episodes  # items per device and call
 
         def prepare(s):
             k_eval, s = split_key(s)
-            queue, _ = episode_queue.population_queue(k_eval, config.pop_size, evaluation.episodes,
-                                                      evaluation.chunk, evaluation.common_episodes, self.devices)
+            queue = episode_queue.population_queue(k_eval, config.pop_size, evaluation.episodes, evaluation.chunk,
+                                                   evaluation.common_episodes, self.devices)
             return s, queue, horizon(evaluation, s.generation, config.generations, task.env.time_limit)
 
         def evaluate(queue, genomes, step_cap):
@@ -134,8 +134,8 @@ class Queued:
         devices, capacity = self.devices, self.capacity
         padded, _ = pad_rows(genomes, devices)
         per_device = padded.shape[0] // devices
-        chunk = max(1, self.evaluation.chunk // self.episodes)
-        queue, _ = episode_queue.population_queue(key, padded.shape[0], self.episodes, chunk, True, devices)
+        chunk = returns_chunk(self.evaluation.chunk, self.episodes)
+        queue = episode_queue.population_queue(key, padded.shape[0], self.episodes, chunk, True, devices)
         rows = self.config.pop_size // devices
         table = jnp.zeros((devices, rows, padded.shape[1]), jnp.float32)
         table = table.at[:, :per_device].set(padded.reshape(devices, per_device, -1)).reshape(-1, padded.shape[1])

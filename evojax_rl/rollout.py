@@ -142,8 +142,9 @@ def _evaluate_local(key, population, *, chunk: int, episodes: int, refill: bool,
     n, dim = population.shape
     if refill:
         kwargs.pop("compaction")
-        queue, lanes = episode_queue.population_queue(key, n, episodes, chunk, kwargs.pop("common"))
-        sums, computed = episode_queue.run(queue, population, lanes=lanes, **kwargs)
+        queue = episode_queue.population_queue(key, n, episodes, chunk, kwargs.pop("common"))
+        sums, computed = episode_queue.run(queue, population, lanes=episode_queue.lanes(n, episodes, chunk),
+                                           **kwargs)
         ret, length, lo, hi = episode_queue.per_agent(sums, n, episodes)
     else:
         chunk = min(chunk, n)
@@ -223,6 +224,11 @@ def evaluate(
                          check_vma=False)(key, population)
 
 
+def returns_chunk(chunk: int, episodes: int) -> int:
+    """Agents per block in `episode_returns`: about `chunk` lanes, whatever the episodes per agent."""
+    return max(1, chunk // episodes)
+
+
 def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySpec, episodes: int, *, env_params=None,
                     chunk: int = 4096, skip_done: bool = False, refill: bool = False,
                     mesh: Optional[Mesh] = None) -> jax.Array:
@@ -237,6 +243,6 @@ def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySp
     """
     padded, _ = pad_rows(genomes, mesh.size if mesh is not None else 1)
     stats = evaluate(key, padded, env, spec, env_params=env_params, episodes=episodes,
-                     chunk=max(1, chunk // episodes), common=True, compaction=(), skip_done=skip_done,
+                     chunk=returns_chunk(chunk, episodes), common=True, compaction=(), skip_done=skip_done,
                      refill=refill, mesh=mesh)
     return stats.episode_returns[:genomes.shape[0]]

@@ -18,7 +18,7 @@ from typing import Any, Optional
 from envs.core import Env
 from evojax_rl import schema
 from evojax_rl.evaluation import EvalConfig
-from evojax_rl.ga import GAConfig, GAParams
+from evojax_rl.ga import GAConfig, GAParams, check_params
 from evojax_rl.policy import PolicySpec
 from evojax_rl.schema import Setting
 from evojax_rl.trainer import Termination
@@ -215,8 +215,6 @@ def _fields(cls, settings: dict[str, Any]) -> dict[str, Any]:
 def build(settings: dict[str, Any], env: Env) -> tuple[GAConfig, GAParams, EvalConfig, Termination]:
     """Validated run objects for `env`; raises ValueError naming the first bad setting."""
     s = settings
-    for key, entry in DECLARED.items():
-        entry.check_value(s[key])
     space = env.action_space
     policy = PolicySpec(
         obs_size=env.obs_size,
@@ -230,6 +228,7 @@ def build(settings: dict[str, Any], env: Env) -> tuple[GAConfig, GAParams, EvalC
     )
     config = GAConfig(policy=policy, **_fields(GAConfig, s))
     params = GAParams(**_fields(GAParams, s))
+    check_params(params)  # the other objects check their settings when they are made
     termination = Termination(**_fields(Termination, s))
     if termination.candidates > config.pop_size:
         raise ValueError(f"eval.candidates: {termination.candidates!r} is not allowed; allowed: <= pop "

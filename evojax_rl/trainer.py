@@ -1,5 +1,5 @@
-"""The training loop: one generation (`generation_step`: ask, evaluate, tell), the stopping rules (`Termination`),
-and `evolve`, which compiles once, steps generation by generation and stops on the first rule that fires.
+"""The training loop: the stopping rules (`Termination`) and `evolve`, which compiles a run's programs once
+(`evojax_rl.programs`), steps generation by generation and stops on the first rule that fires.
 
 `evolve` is the library's high-level entry point. It reports each generation to an optional
 `progress_fn(generation, metrics)` (brax-style), so callers log, draw progress bars or checkpoint without the
