@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="evolve a policy for an env", epilog=_presets_epilog(),
                          formatter_class=argparse.RawDescriptionHelpFormatter, description=(
         "Evolve a policy. Settings are layered: the env's tuned preset, --preset, --config, --set, then flags."))
-    run.add_argument("env_id", metavar="ENV_ID")
+    run.add_argument("env_id", metavar="ENV_ID", nargs="?", help="the env (optional with --resume)")
     run.add_argument("--pop", type=int, help="population size")
     run.add_argument("--generations", type=int)
     run.add_argument("--episodes", type=int, help="episodes per agent and generation")
@@ -68,6 +68,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/ENV_ID-seedN-TIME)")
     run.add_argument("--force", action="store_true", help="overwrite a run folder that already holds a run")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--resume", type=Path, metavar="RUN_DIR", help=(
+        "continue a killed run from its last checkpoint (bit-identical to a run never stopped); settings given "
+        "beside it must match the run's"))
+    run.add_argument("--checkpoint-every", type=int, metavar="K", help=(
+        "checkpoint every K generations (0: never; default: once a minute of work has passed), always at the "
+        "start and at the end"))
+    run.add_argument("--devices", type=int, metavar="N", help=(
+        "shard the population over the first N devices (default: all local devices, on a CPU one per core; N "
+        "must divide the population, and the default uses the most devices that do)"))
     _add_cache_flag(run)
 
     ev = sub.add_parser("eval", help="evaluate a run's champion")
@@ -99,13 +108,14 @@ def _flag_overrides(args) -> dict:
     return {key: value for key, value in pairs.items() if value is not None}
 
 
-def _progress(total: int, quiet: bool):
-    """A tqdm bar (stderr) showing best/mean fitness and real env-steps/s; a no-op with --quiet."""
+def _progress(total: int, done: int, quiet: bool):
+    """A tqdm bar (stderr) from generation `done` on, showing best/mean fitness and real env-steps/s; a no-op with
+    --quiet."""
     if quiet:
         return None, lambda g, m: None
     from tqdm import tqdm
 
-    bar = tqdm(total=total, unit="gen", file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(total=total, initial=done, unit="gen", file=sys.stderr, dynamic_ncols=True)
     last = [time.perf_counter()]
 
     def update(generation, metrics):
@@ -118,46 +128,120 @@ def _progress(total: int, quiet: bool):
     return bar, update
 
 
+def _platform(mesh) -> dict:
+    """What the run ran on, for its summary: versions, devices and processes."""
+    import jax
+    import jaxlib
+
+    devices = [jax.devices()[0]] if mesh is None else list(mesh.devices.flat)
+    return {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "backend": jax.default_backend(),
+            "devices": len(devices), "device_kind": devices[0].device_kind, "processes": jax.process_count()}
+
+
+def _new_run(args):
+    """(env_id, resolved settings, run folder) of a new run (the folder not created yet)."""
+    from evojax_rl import settings
+
+    if args.env_id is None:
+        raise ValueError("ENV_ID: missing; name the env (see `evojax-rl envs`) or pass --resume RUN_DIR")
+    resolved = settings.resolve(args.env_id, args.preset, args.config, tuple(args.assignments),
+                                _flag_overrides(args))
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return args.env_id, resolved, args.out or Path("runs") / f"{args.env_id}-seed{resolved['seed']}-{stamp}"
+
+
+def _resumed_run(args):
+    """(env_id, the run's settings, run folder) of `--resume RUN_DIR`; settings named beside it must match."""
+    from evojax_rl import checkpoint, settings
+
+    out = args.resume
+    if args.out is not None or args.force:
+        raise ValueError("--resume: continues the run in RUN_DIR; --out and --force do not apply")
+    if (out / "summary.json").is_file():
+        raise ValueError(f"--resume: {str(out)!r} is a finished run (it has summary.json); nothing to resume")
+    description = checkpoint.read_description(out)
+    env_id, resolved = description["env_id"], description["settings"]
+    if args.env_id is not None and args.env_id != env_id:
+        raise ValueError(f"ENV_ID: {args.env_id!r} does not match the run in {str(out)!r}, which trains {env_id!r}")
+    named = settings.explicit(env_id, args.preset, args.config, tuple(args.assignments), _flag_overrides(args))
+    for key, value in named.items():
+        if resolved.get(key) != value:
+            raise ValueError(f"{key}: {value!r} does not match the run's {resolved.get(key)!r} ({str(out)!r}); "
+                             "a resumed run keeps the settings it started with")
+    return env_id, resolved, out
+
+
+def _mesh(devices, pop: int):
+    """The population's mesh for `--devices` (None: the default over all local devices)."""
+    from evojax_rl.sharding import default_mesh, mesh_over
+
+    if devices is None:
+        return default_mesh(pop)
+    import jax
+
+    available = len(jax.devices())
+    if not 1 <= devices <= available:
+        raise ValueError(f"--devices: {devices} is out of range; allowed: 1 to {available} (the devices JAX sees; "
+                         "on a CPU, XLA_FLAGS=--xla_force_host_platform_device_count=N sets how many)")
+    if pop % devices:
+        raise ValueError(f"--devices: {devices} does not divide pop ({pop}); allowed: a divisor of the population")
+    return mesh_over(devices)
+
+
 def cmd_run(args) -> int:
     import envs
-    from evojax_rl import compile_cache, run_dir, settings, trainer
+    from evojax_rl import checkpoint, compile_cache, ga, run_dir, settings, trainer
 
     try:
-        resolved = settings.resolve(args.env_id, args.preset, args.config, tuple(args.assignments),
-                                    _flag_overrides(args))
-        env = envs.make(args.env_id)
+        env_id, resolved, out = (_resumed_run if args.resume else _new_run)(args)
+        env = envs.make(env_id)
         config, params, evaluation, termination = settings.build(resolved, env)
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        out = run_dir.prepare(args.out or Path("runs") / f"{args.env_id}-seed{resolved['seed']}-{stamp}", args.force)
+        if args.checkpoint_every is not None and args.checkpoint_every < 0:
+            raise ValueError(f"--checkpoint-every: {args.checkpoint_every} is out of range; allowed: >= 0")
+        mesh = _mesh(args.devices, config.pop_size)
+        snapshot = None
+        if args.resume:
+            import jax
+
+            template = jax.eval_shape(lambda key: ga.init(key, config, params), jax.random.key(0))
+            snapshot, _ = checkpoint.load(out, template)
+        else:
+            out = run_dir.prepare(out, args.force)
     except ValueError as err:
         raise UsageError(str(err)) from None
 
     wall = time.perf_counter()
     cache_dir = compile_cache.enable(args.compile_cache)
     if not args.quiet:
-        print(f"evojax-rl: compiling the generation and champion-evaluation programs "
+        resuming = f"resuming {out} at generation {len(snapshot.history)}; " if snapshot else ""
+        print(f"evojax-rl: {resuming}compiling the generation and champion-evaluation programs "
               f"(compile cache: {cache_dir or 'off'})", file=sys.stderr, flush=True)
-    run_dir.write_config(out, args.env_id, resolved)
-    log = run_dir.LogWriter(out)
-    bar, progress = _progress(termination.generations, args.quiet)
+    checkpoint.discard_partial(out)
+    if snapshot is None:
+        run_dir.write_config(out, env_id, resolved)
+    log = run_dir.LogWriter(out, snapshot.history if snapshot else ())
+    bar, progress = _progress(termination.generations, len(snapshot.history) if snapshot else 0, args.quiet)
 
     def on_generation(generation, metrics):
         log(generation, metrics)
         progress(generation, metrics)
 
+    saver = checkpoint.Saver(out, {"env_id": env_id, "settings": resolved}, args.checkpoint_every,
+                             saved_at=snapshot.run_s if snapshot else None)
     try:
         result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=resolved["seed"],
-                                progress_fn=on_generation)
+                                progress_fn=on_generation, init_state=snapshot, snapshot_fn=saver, mesh=mesh)
     finally:
         log.close()
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - wall
-    run_dir.write_champion(out, args.env_id, config.policy, result.champion)
+    run_dir.write_champion(out, env_id, config.policy, result.champion)
     summary = {
-        "env_id": args.env_id,
+        "env_id": env_id,
         "seed": resolved["seed"],
         "generations_run": len(result.history),
+        "resumed_at_generation": len(snapshot.history) if snapshot else None,
         "stop_reason": result.stop_reason,
         "best_training_fitness": max(m["best"] for m in result.history),
         "champion_mean_return": result.champion_score,
@@ -172,9 +256,10 @@ def cmd_run(args) -> int:
         "run_s": round(result.run_s, 3),
         "wall_s": round(wall, 3),
         "env_steps_per_s": round(result.env_steps / max(result.run_s, 1e-9), 1),
+        "platform": _platform(mesh),
     }
     run_dir.write_summary(out, summary)
-    print(f"{args.env_id}: champion {result.champion_score:.2f} ± {result.champion_std:.2f} over "
+    print(f"{env_id}: champion {result.champion_score:.2f} ± {result.champion_std:.2f} over "
           f"{termination.eval_episodes} episodes after {len(result.history)} generations ({result.stop_reason}); "
           f"{result.env_steps:,} env steps; compile {result.compile_s:.1f} s, run {result.run_s:.1f} s; {out}")
     return 0

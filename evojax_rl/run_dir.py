@@ -3,7 +3,8 @@
     RUN/config.toml    the resolved settings (feed it back with --config to rerun)
     RUN/log.csv        one row per generation, written as the run goes (no wall-clock columns: deterministic)
     RUN/champion.npz   genome [D] float32, policy (JSON of PolicySpec), env_id
-    RUN/summary.json   scores, env steps, compile and run time
+    RUN/summary.json   scores, env steps, compile and run time, the platform (jax, jaxlib, devices)
+    RUN/checkpoint.npz the run's last checkpoint (`evojax_rl.checkpoint`), to continue it with --resume
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import csv
 import json
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -26,7 +27,7 @@ except ImportError:  # pragma: no cover
 
 LOG_COLUMNS = ("generation", "best", "mean", "std", "real_steps", "computed_steps", "mutation_rate",
                "mutation_sigma", "immigrant_p", "frontier_weight")
-RUN_FILES = ("config.toml", "log.csv", "champion.npz", "summary.json")
+RUN_FILES = ("config.toml", "log.csv", "champion.npz", "summary.json", "checkpoint.npz")
 
 
 def prepare(path: Path, force: bool) -> Path:
@@ -39,6 +40,8 @@ def prepare(path: Path, force: bool) -> Path:
         raise ValueError(f"--out: {str(path)!r} already holds a run ({', '.join(existing)}); "
                          "choose another folder or pass --force to overwrite it")
     path.mkdir(parents=True, exist_ok=True)
+    for name in existing:  # --force: a resume must never find the overwritten run's files
+        (path / name).unlink()
     return path
 
 
@@ -47,12 +50,18 @@ def write_config(path: Path, env_id: str, settings: dict[str, Any]) -> None:
 
 
 class LogWriter:
-    """Appends one CSV row per generation and flushes, so a killed run keeps its log."""
+    """Appends one CSV row per generation and flushes, so a killed run keeps its log.
 
-    def __init__(self, path: Path):
+    `history` (a resumed run's generations so far) is written first: the log then holds exactly the rows of the
+    checkpoint it continues from, whatever a killed process had appended after it.
+    """
+
+    def __init__(self, path: Path, history: Sequence[dict[str, float]] = ()):
         self._file = open(path / "log.csv", "w", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=LOG_COLUMNS, extrasaction="ignore")
         self._csv.writeheader()
+        for metrics in history:
+            self(int(metrics["generation"]), metrics)
 
     def __call__(self, generation: int, metrics: dict[str, float]) -> None:
         self._csv.writerow({k: (int(v) if k in ("generation", "real_steps", "computed_steps") else repr(v))

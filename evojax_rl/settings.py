@@ -194,6 +194,15 @@ def resolve(env_id: str, preset: Optional[str] = None, config_file: Optional[Pat
     """The layered settings of the module docstring (the `tuned` preset for `env_id` is always the base)."""
     settings = defaults()
     settings.update(load_preset("tuned", env_id))
+    settings.update(explicit(env_id, preset, config_file, assignments, overrides))
+    return settings
+
+
+def explicit(env_id: str, preset: Optional[str] = None, config_file: Optional[Path] = None,
+             assignments: tuple[str, ...] = (), overrides: Optional[dict[str, Any]] = None) -> dict[str, Any]:
+    """The settings the user named (the preset, the file, `--set`, the flags), layered in that order, without the
+    defaults and the tuned base underneath."""
+    settings = {}
     if preset:
         settings.update(load_preset(preset, env_id))
     if config_file:

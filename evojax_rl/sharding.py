@@ -19,11 +19,14 @@ POP_AXIS = "pop"  # the mesh axis the population (or a batch of runs) is split o
 
 
 def default_mesh(pop_size: int) -> Optional[Mesh]:
-    """A 1-D mesh over all devices when there are several and they divide `pop_size`, else None."""
-    devices = jax.devices()
-    if len(devices) < 2 or pop_size % len(devices):
-        return None
-    return Mesh(np.array(devices), (POP_AXIS,))
+    """A 1-D mesh over the most devices whose count divides `pop_size`; None when that is one device."""
+    count = max(n for n in range(1, len(jax.devices()) + 1) if pop_size % n == 0)
+    return None if count < 2 else mesh_over(count)
+
+
+def mesh_over(count: int) -> Mesh:
+    """A 1-D mesh (axis "pop") over the first `count` devices."""
+    return Mesh(np.array(jax.devices()[:count]), (POP_AXIS,))
 
 
 def pad_rows(tree, multiple: int):

@@ -2,8 +2,10 @@
 (`evojax_rl.programs`), steps generation by generation and stops on the first rule that fires.
 
 `evolve` is the library's high-level entry point. It reports each generation to an optional
-`progress_fn(generation, metrics)` (brax-style), so callers log, draw progress bars or checkpoint without the
-loop printing anything itself. Compile time and run time are measured separately.
+`progress_fn(generation, metrics)` (brax-style), so callers log or draw progress bars without the loop printing
+anything itself, and hands an optional `snapshot_fn` the run's `Snapshot` after each generation, which
+`evojax_rl.checkpoint` saves and `evolve(..., init_state=snapshot)` continues bit-identically. Compile time and run
+time are measured separately.
 """
 
 from __future__ import annotations
@@ -27,6 +29,25 @@ from evojax_rl.schema import setting
 from evojax_rl.sharding import default_mesh
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
+
+
+@dataclasses.dataclass
+class Snapshot:
+    """A run between two generations: all `evolve` needs to continue it as if it had never stopped.
+
+    Attributes:
+      state: the `GAState` after the last generation told (its `population` is the next one to evaluate).
+      evaluated: `[pop, D]` the population `state.fitness` scored, where the champion candidates are picked.
+      history: the metrics of every generation so far (plain Python numbers).
+      run_s: seconds of generation loop so far (the time budget counts them).
+      stop_reason: why the run stopped, once a stopping rule has fired (the loop then runs no more generations).
+    """
+
+    state: GAState
+    evaluated: jax.Array
+    history: list[dict[str, float]]
+    run_s: float = 0.0
+    stop_reason: Optional[str] = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,6 +121,8 @@ def evolve(
     env_params=None,
     shaping: Optional[Shaping] = None,
     progress_fn: Optional[ProgressFn] = None,
+    init_state: Optional[Snapshot] = None,
+    snapshot_fn: Optional[Callable[[Snapshot], None]] = None,
     mesh="auto",
     layout: Optional[str] = None,
 ) -> Result:
@@ -107,6 +130,11 @@ def evolve(
 
     `evaluation` (default `EvalConfig()`) says how each generation is evaluated; `termination` (default: run
     `config.generations`) when to stop and how the champion is picked.
+
+    `init_state` continues a run from its `Snapshot` (same config, params, termination and seed: the result is
+    bit-identical to the run that was not interrupted). `snapshot_fn(snapshot)` is called before the first
+    generation of a new run and after each generation, with arrays still on the devices (a caller that saves only
+    some of them pays no transfer for the others).
 
     `mesh="auto"` shards the population over all local devices when there are several (see `default_mesh`);
     pass None to stay on one device or a `jax.sharding.Mesh` with axis "pop". `layout` picks the compiled
@@ -119,7 +147,11 @@ def evolve(
     mesh = default_mesh(config.pop_size) if mesh == "auto" else mesh
     task = Task(env=env, env_params=env_params, shaping=shaping, mesh=mesh)
     key_run, key_eval = jax.random.split(jax.random.key(seed))
-    state = ga.init(key_run, config, params)
+    resumed = init_state is not None
+    if not resumed:
+        state = ga.init(key_run, config, params)
+        init_state = Snapshot(state=state, evaluated=state.population, history=[])
+    state = init_state.state
 
     t0 = time.perf_counter()
     run = programs.for_run(config, params, evaluation, task, state, termination.candidates,
@@ -129,10 +161,15 @@ def evolve(
         run.compile()
     compile_s = time.perf_counter() - t0
 
-    history: list[dict[str, float]] = []
-    stop_reason, best_so_far, since_best = "generations", -np.inf, 0
-    start = time.perf_counter()
-    for generation in range(termination.generations):
+    history = [dict(m) for m in init_state.history]
+    evaluated, stop_reason = init_state.evaluated, init_state.stop_reason
+    best_so_far, since_best = -np.inf, 0
+    for metrics in history:
+        best_so_far, since_best = _record_best(metrics["best"], best_so_far, since_best)
+    start = time.perf_counter() - init_state.run_s
+    if snapshot_fn is not None and not resumed:
+        snapshot_fn(Snapshot(state, evaluated, [], 0.0, None))
+    for generation in range(len(history), termination.generations if stop_reason is None else 0):
         evaluated = state.population
         state, metrics = run.step(state, params)
         metrics = {k: float(v) for k, v in metrics.items()}
@@ -140,21 +177,21 @@ def evolve(
         history.append(metrics)
         if progress_fn is not None:
             progress_fn(generation, metrics)
-        if metrics["best"] > best_so_far:
-            best_so_far, since_best = metrics["best"], 0
-        else:
-            since_best += 1
+        best_so_far, since_best = _record_best(metrics["best"], best_so_far, since_best)
+        elapsed = time.perf_counter() - start
         if termination.target is not None and metrics["best"] >= termination.target:
             score = best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
                                     termination.candidates)[1]
-            if score >= termination.target:
-                stop_reason = "target"
-                break
-        if termination.time_budget and time.perf_counter() - start >= termination.time_budget:
+            stop_reason = "target" if score >= termination.target else None
+        if stop_reason is None and termination.time_budget and elapsed >= termination.time_budget:
             stop_reason = "time_budget"
-            break
-        if termination.stagnation and since_best >= termination.stagnation:
+        if stop_reason is None and termination.stagnation and since_best >= termination.stagnation:
             stop_reason = "stagnation"
+        if stop_reason is None and generation + 1 == termination.generations:
+            stop_reason = "generations"
+        if snapshot_fn is not None:
+            snapshot_fn(Snapshot(state, evaluated, list(history), elapsed, stop_reason))
+        if stop_reason is not None:
             break
     run_s = time.perf_counter() - start
 
@@ -163,6 +200,11 @@ def evolve(
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
                   env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status)
+
+
+def _record_best(best: float, best_so_far: float, since_best: int) -> tuple[float, int]:
+    """(best fitness so far, generations since it improved) after a generation whose best was `best`."""
+    return (best, 0) if best > best_so_far else (best_so_far, since_best + 1)
 
 
 def best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
