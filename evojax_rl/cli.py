@@ -281,13 +281,18 @@ def cmd_eval(args) -> int:
     import numpy as np
 
     from evojax_rl import compile_cache, settings
-    from evojax_rl.rollout import episode_returns
+    from evojax_rl.rollout import spread_returns
+    from evojax_rl.sharding import mesh_over
 
     compile_cache.enable(args.compile_cache)
     tuned = settings.resolve(env_id)  # the env's tuned evaluation schedule: it changes no result, only the speed
-    run = jax.jit(lambda k, g: episode_returns(k, g, env, spec, args.episodes, chunk=tuned["eval.chunk"],
-                                               skip_done=tuned["eval.skip_done"], refill=tuned["eval.refill"])[0])
-    jax_returns = np.asarray(run(jax.random.key(args.seed), jax.numpy.asarray(genome)[None]))
+    devices = min(len(jax.devices()), args.episodes)
+    mesh = mesh_over(devices) if devices > 1 else None  # the episodes split over every device
+    run = jax.jit(lambda k, g: spread_returns(k, g, env, spec, args.episodes, chunk=tuned["eval.chunk"],
+                                              skip_done=tuned["eval.skip_done"], mesh=mesh))
+    print(f"evojax-rl: compiling and playing {args.episodes} episodes of the champion on {devices} device(s)",
+          file=sys.stderr, flush=True)
+    jax_returns = np.asarray(run(jax.random.key(args.seed), jax.numpy.asarray(genome)))
     results = [{"env_id": env_id, "backend": "jax", "episodes": args.episodes,
                 "mean_return": float(jax_returns.mean()), "std_return": float(jax_returns.std())}]
     if args.gym:

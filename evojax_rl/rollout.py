@@ -234,7 +234,7 @@ def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySp
                     mesh: Optional[Mesh] = None) -> jax.Array:
     """`[n, episodes]` returns of `genomes [n, D]` on the same `episodes` random episodes for every genome (so
     candidates are compared on equal terms), all in one lockstep rollout of about `chunk` lanes at a time
-    (for champion checks and `evojax-rl eval`). No lane compaction: it would compile the env again.
+    (for champion checks). No lane compaction: it would compile the env again.
 
     With `mesh`, the genomes are split over its devices, padded to a multiple of its size by repeating the last
     one. Every genome still plays the same episodes: the returns equal one device's for CartPole (tested); for
@@ -246,3 +246,28 @@ def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySp
                      chunk=returns_chunk(chunk, episodes), common=True, compaction=(), skip_done=skip_done,
                      refill=refill, mesh=mesh)
     return stats.episode_returns[:genomes.shape[0]]
+
+
+def spread_returns(key: jax.Array, genome: jax.Array, env: Env, spec: PolicySpec, episodes: int, *,
+                   env_params=None, chunk: int = 4096, skip_done: bool = False,
+                   mesh: Optional[Mesh] = None) -> jax.Array:
+    """`[episodes]` returns of one `genome [D]` on the episodes `episode_returns` gives it, the episodes split over
+    the devices of `mesh` (for `evojax-rl eval`: one genome, every device busy).
+
+    Each episode is an item of `episode_returns`' queue, played with its own reset key, step keys and lane id
+    wherever it runs, so the split changes no episode (CartPole: the returns of one device, tested).
+    """
+    devices = 1 if mesh is None else mesh.size
+    queue = episode_queue.population_queue(key, 1, episodes, returns_chunk(chunk, episodes), True)
+    share = -(-episodes // devices)
+    # Device d plays items d * share ...; past the last episode its share repeats it, not played (count).
+    take = jnp.minimum(jnp.arange(devices * share), episodes - 1)
+    count = jnp.clip(episodes - share * jnp.arange(devices, dtype=jnp.int32), 0, share)
+    queue = queue.replace(agent=jnp.zeros(devices * share, jnp.int32), reset_key=queue.reset_key[take],
+                          step_key=queue.step_key[take], lane=queue.lane[take], count=count)
+    genomes = jnp.broadcast_to(genome, (devices, genome.shape[0]))  # one copy per device, its row 0
+    sums, _ = episode_queue.run_sharded(queue, genomes, mesh=mesh, env=env,
+                                        env_params=env.default_params if env_params is None else env_params,
+                                        spec=spec, lanes=share, horizon=env.time_limit, shaping=None,
+                                        skip_done=skip_done)
+    return sums["ret"][:episodes]  # item p < episodes is episode p

@@ -6,10 +6,15 @@ import os
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 
+import envs
 from evojax_rl.cli import main
+from evojax_rl.policy import PolicySpec
+from evojax_rl.rollout import episode_returns, spread_returns
+from evojax_rl.sharding import mesh_over
 
 # Per-agent work is bit-identical on any device count: the best fitness, the real env steps, the rates, the
 # champion. The population's mean and std are sums whose order follows the sharding (last-bit differences), and
@@ -48,3 +53,17 @@ def test_bad_device_counts_are_one_line(pop, devices, allowed, tmp_path, capsys)
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"evojax-rl: error: --devices: {devices}") and allowed in err
     assert not out.exists()
+
+
+def test_eval_spreads_one_genomes_episodes_over_the_devices_without_changing_one():
+    """`evojax-rl eval`'s returns: 15 episodes split over the suite's 2 devices are those of one device."""
+    env = envs.make("CartPole-v1")
+    spec = PolicySpec(obs_size=4, hidden=(8,), action_size=2, discrete=True)
+    genome = jax.random.normal(jax.random.key(5), (spec.num_params,))
+    key = jax.random.key(7)
+    one = np.asarray(episode_returns(key, genome[None], env, spec, 15, chunk=64))[0]
+    assert len(set(one.tolist())) > 5  # episodes of different lengths: a swapped episode would show
+    for mesh in (None, mesh_over(2)):
+        spread = np.asarray(jax.jit(lambda k, g: spread_returns(k, g, env, spec, 15, chunk=64, mesh=mesh))(key,
+                                                                                                            genome))
+        assert spread.tobytes() == one.tobytes()
