@@ -42,8 +42,14 @@ class GAConfig:
     """Static choices and shapes of the strategy (hashable; a change recompiles). How fitness is obtained is not
     the strategy's business: see `evojax_rl.evaluation`.
 
+    The genome is either a policy's (`policy`: the RL path, `evojax_rl.trainer.evolve`) or a plain vector of
+    `genome_size` genes for any black-box fitness that `ask` / `tell` serve (for a parameter pytree, flatten it
+    with `jax.flatten_util.ravel_pytree` and pass the flat size: see `examples/`).
+
     Attributes:
-      policy: the network every genome encodes (its genome length and observation size).
+      policy: the network every genome encodes (its genome length and observation size); None with
+        `genome_size`.
+      genome_size: genes per genome without a policy (None with `policy`).
       pop_size: agents per generation.
       generations: the run's planned length; schedules decay over it.
       elites: agents carried over unchanged.
@@ -61,7 +67,7 @@ class GAConfig:
       frontier_decay: schedule kind of the frontier weight.
     """
 
-    policy: PolicySpec
+    policy: Optional[PolicySpec] = None
     pop_size: int = setting(1024, "pop", "population size", low=2)
     generations: int = setting(100, "generations", "generations (also the length the schedules decay over)", low=1)
     elites: int = setting(8, "elites", "fittest agents carried over unchanged", low=0)
@@ -83,9 +89,18 @@ class GAConfig:
                                      "0: exact niche counts; n: estimate against n sampled agents", low=0)
     frontier: bool = setting(False, "frontier.enabled", "frontier exploration bonus on/off")
     frontier_decay: str = setting("constant", "frontier.decay", "schedule of the bonus weight", choices=SCHEDULE_KINDS)
+    genome_size: Optional[int] = None
 
     def __post_init__(self):
         schema.check(self)
+        if (self.policy is None) == (self.genome_size is None):
+            raise ValueError("GAConfig: give either policy (an RL policy's genome) or genome_size (a plain genome)")
+        if self.genome_size is not None and (isinstance(self.genome_size, bool) or not isinstance(
+                self.genome_size, int) or self.genome_size < 1):
+            raise ValueError(f"genome_size: {self.genome_size!r} is not allowed; allowed: an integer >= 1")
+        if self.frontier and self.policy is None:
+            raise ValueError("frontier.enabled: True is not allowed without a policy (the frontier is over "
+                             "observations)")
         operators.parse_kind(self.mutation)
         if self.elites >= self.pop_size:
             raise ValueError(f"elites: {self.elites!r} is not allowed; allowed: < pop ({self.pop_size})")
@@ -96,7 +111,13 @@ class GAConfig:
 
     @property
     def num_params(self) -> int:
-        return self.policy.num_params
+        """Genes per genome."""
+        return self.genome_size if self.policy is None else self.policy.num_params
+
+    @property
+    def obs_size(self) -> int:
+        """Observation entries the frontier tracks (0 without a policy)."""
+        return 0 if self.policy is None else self.policy.obs_size
 
 
 @chex.dataclass(frozen=True)
@@ -148,7 +169,8 @@ class GAState:
       best_genome: `[D]` fittest agent seen so far; `best_fitness` its fitness.
       generation: int32, generations told so far.
       key: PRNG key of the run.
-      frontier_low, frontier_high: `[obs_size]` lowest / highest value of each observation dimension reached.
+      frontier_low, frontier_high: `[obs_size]` lowest / highest value of each observation dimension reached
+        (`[0]` without a policy).
     """
 
     population: jax.Array
@@ -164,7 +186,7 @@ class GAState:
 def init(key: jax.Array, config: GAConfig, params: GAParams) -> GAState:
     """A population of the paper's random agents."""
     k_pop, k_run = jax.random.split(key)
-    obs_size = config.policy.obs_size
+    obs_size = config.obs_size
     return GAState(
         population=random_genomes(k_pop, config.pop_size, config.num_params, params.init_scale),
         fitness=jnp.full((config.pop_size,), -jnp.inf, jnp.float32),
