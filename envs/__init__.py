@@ -5,10 +5,12 @@
     obs, state = env.reset(key, env.default_params)
     obs, state, reward, terminated, truncated = env.step(key, state, action, env.default_params)
 
+Brax tasks are `make("brax:NAME")`, and any of ours is a `brax.envs.Env` through `to_brax` (`envs.brax_bridge`).
 This package is self-contained: it never imports `evojax_rl`.
 """
 
 from envs import cartpole, lunar_lander, mountain_car
+from envs.brax_bridge import to_brax
 from envs.core import Env
 from envs.registry import make, register, registered
 from envs.spaces import Box, Discrete
@@ -18,4 +20,4 @@ register("MountainCar-v0", mountain_car.make)
 register("LunarLander-v3", lunar_lander.make_discrete)
 register("LunarLanderContinuous-v3", lunar_lander.make_continuous)
 
-__all__ = ["Box", "Discrete", "Env", "make", "register", "registered"]
+__all__ = ["Box", "Discrete", "Env", "make", "register", "registered", "to_brax"]

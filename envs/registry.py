@@ -20,7 +20,13 @@ def registered() -> list[str]:
 
 
 def make(env_id: str) -> Env:
-    """The `Env` for a Gymnasium id; raises `ValueError` naming the allowed ids for an unknown one."""
+    """The `Env` for a Gymnasium id, or a Brax task's `brax:NAME` (`envs.brax_bridge`); raises `ValueError` naming
+    the allowed ids for an unknown one."""
+    from envs import brax_bridge  # its Brax import happens only for a brax: id
+
+    if env_id.startswith(brax_bridge.PREFIX):
+        return brax_bridge.make(env_id)
     if env_id not in _FACTORIES:
-        raise ValueError(f"env_id: unknown environment {env_id!r}; allowed: {', '.join(registered())}")
+        raise ValueError(f"env_id: unknown environment {env_id!r}; allowed: {', '.join(registered())}, or "
+                         f"{brax_bridge.PREFIX}NAME for a Brax task")
     return _FACTORIES[env_id]()

@@ -356,6 +356,7 @@ def cmd_experiment(args) -> int:
 
 def cmd_envs(args) -> int:
     import envs
+    from envs import brax_bridge
 
     for env_id in envs.registered():
         env = envs.make(env_id)
@@ -364,6 +365,12 @@ def cmd_envs(args) -> int:
                   else f"continuous [{space.dim}] in [{space.low}, {space.high}]")
         print(f"{env_id:28s} obs [{env.obs_size}], {action}, time limit {env.time_limit}, "
               f"solved at {env.reward_threshold:g}")
+    try:
+        names = ", ".join(brax_bridge.names())
+    except ValueError:
+        names = 'install the brax extra: pip install "evojax-rl[brax]"'
+    print(f"{brax_bridge.PREFIX + 'NAME':28s} a Brax task ({brax_bridge.DEFAULT_BACKEND} backend; "
+          f"{brax_bridge.PREFIX}NAME@BACKEND for another): {names}")
     return 0
 
 

@@ -27,13 +27,22 @@ def _imported(package: str) -> set[str]:
     return names
 
 
-def test_runtime_dependencies_are_what_the_runtime_code_imports():
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    declared = {}
-    for requirement in project["dependencies"]:
+def _modules(requirements) -> dict[str, str]:
+    """Import name -> requirement string."""
+    found = {}
+    for requirement in requirements:
         name = re.match(r"[A-Za-z0-9_.-]+", requirement).group(0).lower()
-        declared[IMPORT_NAMES.get(name, name.replace("-", "_"))] = requirement
-    imported = (_imported("evojax_rl") | _imported("envs")) - FIRST_PARTY - set(sys.stdlib_module_names)
+        found[IMPORT_NAMES.get(name, name.replace("-", "_"))] = requirement
+    return found
+
+
+def test_runtime_dependencies_are_what_the_runtime_code_imports():
+    """Optional extras (all but `test`) may be imported too: their code says how to install them when missing."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = _modules(project["dependencies"])
+    optional = {name for extra, requirements in project["optional-dependencies"].items() if extra != "test"
+                for name in _modules(requirements)}
+    imported = (_imported("evojax_rl") | _imported("envs")) - FIRST_PARTY - set(sys.stdlib_module_names) - optional
     # tomli is imported only on Python < 3.11 (tomllib before), and declared with that marker.
     assert "python_version<'3.11'" in declared.pop("tomli").replace(" ", "")
     imported.discard("tomli")
