@@ -19,7 +19,7 @@ def _load(name):
 
 
 def test_every_example_is_tested():
-    tested = {"black_box_fitness", "scan_evolution", "vmapped_params", "custom_env"}
+    tested = {"black_box_fitness", "scan_evolution", "vmapped_params", "custom_env", "brax_task"}
     assert {p.stem for p in EXAMPLES.glob("*.py")} == tested
 
 
@@ -48,6 +48,12 @@ def test_vmapped_params_runs_are_the_single_runs():
 
 def test_custom_env_is_learned():
     assert _load("custom_env").main(pop=256, generations=10) > -60.0  # random agents score in the thousands
+
+
+def test_brax_task_learns():
+    pytest.importorskip("brax", reason="the brax extra is not installed")
+    # Random agents topple the pendulum in about 10 steps.
+    assert _load("brax_task").main(pop=128, generations=4, eval_episodes=8) > 50.0
 
 
 def test_a_config_names_a_policy_or_a_genome_size():
