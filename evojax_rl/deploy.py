@@ -43,21 +43,23 @@ class NumpyPolicy:
         return (self.spec.action_low + unit * (self.spec.action_high - self.spec.action_low)).astype(np.float32)
 
 
+def play_episode(env, policy: NumpyPolicy, seed: int) -> tuple[float, int]:
+    """(return, steps) of one episode of `policy` in the Gymnasium env `env`, reset with `seed`."""
+    obs, _ = env.reset(seed=seed)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(policy(obs))
+        total, steps, done = total + float(reward), steps + 1, terminated or truncated
+    return total, steps
+
+
 def gym_returns(env_id: str, spec: PolicySpec, genome: np.ndarray, episodes: int, seed: int = 0) -> np.ndarray:
     """Returns `[episodes]` of the genome in `gymnasium.make(env_id)`, episode i reset with seed `seed + i`."""
     import gymnasium
 
     policy = NumpyPolicy(spec, genome)
     env = gymnasium.make(env_id)
-    returns = np.zeros(episodes)
     try:
-        for i in range(episodes):
-            obs, _ = env.reset(seed=seed + i)
-            done = False
-            while not done:
-                obs, reward, terminated, truncated, _ = env.step(policy(obs))
-                returns[i] += reward
-                done = terminated or truncated
+        return np.array([play_episode(env, policy, seed + i)[0] for i in range(episodes)])
     finally:
         env.close()
-    return returns
