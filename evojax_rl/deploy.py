@@ -6,7 +6,7 @@ This is how users deploy, and how we check that a policy trained in the JAX env 
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -43,21 +43,34 @@ class NumpyPolicy:
         return (self.spec.action_low + unit * (self.spec.action_high - self.spec.action_low)).astype(np.float32)
 
 
+def play(env, policy: Callable[[np.ndarray], object], seed: int,
+         on_frame: Optional[Callable[[np.ndarray], None]] = None) -> tuple[float, int]:
+    """Plays one episode of `policy` in the Gymnasium env `env`, reset with `seed`: (return, steps).
+
+    `on_frame` (for an env made with `render_mode="rgb_array"`) gets `env.render()`, uint8 `[height, width, 3]`,
+    after the reset and after every step: steps + 1 frames.
+    """
+    obs, _ = env.reset(seed=seed)
+    if on_frame is not None:
+        on_frame(env.render())
+    total, steps, done = 0.0, 0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(policy(obs))
+        total += float(reward)  # in float64 whatever the reward's dtype (float32 + a Python float stays float32)
+        steps += 1
+        done = terminated or truncated
+        if on_frame is not None:
+            on_frame(env.render())
+    return total, steps
+
+
 def gym_returns(env_id: str, spec: PolicySpec, genome: np.ndarray, episodes: int, seed: int = 0) -> np.ndarray:
     """Returns `[episodes]` of the genome in `gymnasium.make(env_id)`, episode i reset with seed `seed + i`."""
     import gymnasium
 
     policy = NumpyPolicy(spec, genome)
     env = gymnasium.make(env_id)
-    returns = np.zeros(episodes)
     try:
-        for i in range(episodes):
-            obs, _ = env.reset(seed=seed + i)
-            done = False
-            while not done:
-                obs, reward, terminated, truncated, _ = env.step(policy(obs))
-                returns[i] += reward
-                done = terminated or truncated
+        return np.array([play(env, policy, seed + i)[0] for i in range(episodes)])
     finally:
         env.close()
-    return returns
