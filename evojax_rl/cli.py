@@ -1,4 +1,4 @@
-"""`evojax-rl` command line: run | eval | experiment | envs | presets | settings.
+"""`evojax-rl` command line: run | eval | plot | experiment | envs | presets | settings.
 
 Every error in the user's input ends the command with one line on stderr (`evojax-rl: error: ...`, naming the
 field, the value and what is allowed) and exit status 2, before anything in a run folder is touched.
@@ -86,6 +86,10 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     _add_cache_flag(ev)
+
+    pl = sub.add_parser("plot", help="draw a run's log (also of a run in progress or killed)")
+    pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    pl.add_argument("--out", type=Path, metavar="FILE.png", help="the image (default RUN_DIR/log.png; .pdf, .svg too)")
 
     ex = sub.add_parser("experiment", help="rerun one of the paper's studies (or `list`)")
     ex.add_argument("name", metavar="NAME", help="a study name, `all`, or `list`")
@@ -313,6 +317,17 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_plot(args) -> int:
+    from evojax_rl import plots
+
+    try:
+        out, generations = plots.plot_run(args.run_dir, args.out)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    print(f"{out}: {generations} generations")
+    return 0
+
+
 def cmd_experiment(args) -> int:
     from evojax_rl import settings
     from evojax_rl.experiments import STUDIES
@@ -382,7 +397,7 @@ def cmd_settings(args) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    commands = {"run": cmd_run, "eval": cmd_eval, "experiment": cmd_experiment, "envs": cmd_envs,
+    commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "envs": cmd_envs,
                 "presets": cmd_presets, "settings": cmd_settings}
     _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
     try:
