@@ -85,6 +85,10 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--gym", action="store_true", help="also evaluate in Gymnasium's own env")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--video", type=Path, metavar="FILE.gif|FILE.mp4", help=(
+        "also record the champion in Gymnasium's own renderer (implies --gym; needs the `video` extra)"))
+    ev.add_argument("--video-episodes", type=int, default=1, metavar="N", help=(
+        "episodes recorded, one after another (default 1; seeds SEED, SEED+1, ... as --gym's)"))
     _add_cache_flag(ev)
 
     pl = sub.add_parser("plot", help="draw a run's log (also of a run in progress or killed)")
@@ -272,10 +276,17 @@ def cmd_run(args) -> int:
 def cmd_eval(args) -> int:
     from evojax_rl import run_dir
 
+    args.gym = args.gym or args.video is not None  # the video is Gymnasium's rendering, so it is scored there too
     try:
         env_id, spec, genome = run_dir.load_champion(args.run_dir)
         if args.episodes < 1:
             raise ValueError(f"--episodes: {args.episodes} is out of range; allowed: >= 1")
+        if args.video is not None:
+            from evojax_rl import video
+
+            video.check(args.video)
+            if args.video_episodes < 1:
+                raise ValueError(f"--video-episodes: {args.video_episodes} is out of range; allowed: >= 1")
         import envs
 
         env = envs.make(env_id)
@@ -305,6 +316,10 @@ def cmd_eval(args) -> int:
         gym = gym_returns(env_id, spec, genome, args.episodes, args.seed)
         results.append({"env_id": env_id, "backend": "gymnasium", "episodes": args.episodes,
                         "mean_return": float(gym.mean()), "std_return": float(gym.std())})
+    if args.video is not None:
+        played, fps = video.record(args.video, env_id, spec, genome, args.video_episodes, args.seed)
+        print(f"evojax-rl: wrote {args.video}: {len(played)} episode(s), {sum(n + 1 for _, n in played)} frames "
+              f"at {fps:g} fps, returns {', '.join(f'{r:.2f}' for r, _ in played)}", file=sys.stderr)
     if args.json:
         top = dict(results[-1])
         if args.gym:

@@ -1,6 +1,8 @@
-"""Seeing a run: `evojax-rl plot` on finished, killed and log-only run folders."""
+"""Seeing a run: `evojax-rl plot` on finished, killed and log-only run folders, and `eval --video` (GIF and MP4 of
+the champion in Gymnasium's renderer)."""
 
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +11,10 @@ from PIL import Image
 
 from evojax_rl import plots, run_dir
 from evojax_rl.cli import main
+from evojax_rl.deploy import gym_returns
+
+CARTPOLE_FRAME = (600, 400)  # Gymnasium's CartPole-v1 render size, width x height
+CARTPOLE_FRAME_MS = 20  # its render_fps is 50
 
 
 @pytest.fixture(scope="module")
@@ -18,6 +24,20 @@ def run(tmp_path_factory):
     argv = ["run", "CartPole-v1", "--pop", "32", "--generations", "3", "--set", "policy.hidden=[4]", "--target",
             "1000", "--quiet", "--out", str(out)]
     assert main(argv) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def falling(run, tmp_path_factory):
+    """The run with its champion's genes zeroed: it always pushes left, so its episodes last about 10 steps.
+
+    The evolved champion balances for all 500 steps, and Pillow's GIF encoding (~14 ms a frame) would then take
+    most of this file's time; what is recorded does not depend on how well the policy plays.
+    """
+    out = tmp_path_factory.mktemp("plots") / "falling"
+    shutil.copytree(run, out)
+    env_id, spec, genome = run_dir.load_champion(run)
+    run_dir.write_champion(out, env_id, spec, np.zeros_like(genome))
     return out
 
 
@@ -73,3 +93,61 @@ def test_bad_plot_input_is_one_line_and_exit_2(argv, field, tmp_path, monkeypatc
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and field in err and "Traceback" not in err
     assert not list(tmp_path.rglob("*.png"))
+
+
+def test_eval_video_gif_is_the_champions_episode_in_gymnasiums_renderer(falling, tmp_path, capsys):
+    """One frame after the reset and one per step, at Gymnasium's render size and rate.
+
+    GIF (Pillow) stores identical consecutive frames once with their durations added, so the frames recorded are
+    counted from the play time: (steps + 1) x 20 ms.
+    """
+    pytest.importorskip("imageio", reason="the `video` extra is not installed")
+    gif = tmp_path / "champion.gif"
+    assert main(["eval", str(falling), "--episodes", "1", "--video", str(gif), "--video-episodes", "1"]) == 0
+    env_id, spec, genome = run_dir.load_champion(falling)
+    steps = int(gym_returns(env_id, spec, genome, 1)[0])  # CartPole pays 1 per step: the return is the length
+    captured = capsys.readouterr()
+    assert "[gymnasium]" in captured.out  # --video implies --gym
+    assert f"1 episode(s), {steps + 1} frames at 50 fps, returns {steps:.2f}" in captured.err
+    with Image.open(gif) as image:
+        assert image.size == CARTPOLE_FRAME
+        durations = []
+        for i in range(image.n_frames):
+            image.seek(i)
+            durations.append(image.info["duration"])
+    assert sum(durations) == (steps + 1) * CARTPOLE_FRAME_MS
+    assert 1 < len(durations) <= steps + 1
+
+
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # count_frames_and_secs starts ffmpeg
+def test_video_mp4_has_one_frame_per_step_and_the_reset(falling, tmp_path):
+    imageio = pytest.importorskip("imageio", reason="the `video` extra is not installed")
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the `video` extra is not installed")
+    from evojax_rl import video
+
+    mp4 = tmp_path / "champion.mp4"
+    env_id, spec, genome = run_dir.load_champion(falling)
+    video.check(mp4)
+    played, fps = video.record(mp4, env_id, spec, genome, episodes=2, seed=3)
+    assert [r for r, _ in played] == list(gym_returns(env_id, spec, genome, 2, seed=3))
+    assert fps == 50
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(mp4))
+    assert frames == sum(steps + 1 for _, steps in played)
+    with imageio.v2.get_reader(mp4) as reader:
+        assert tuple(reader.get_meta_data()["size"]) == CARTPOLE_FRAME
+
+
+@pytest.mark.parametrize("name,missing,field", [
+    ("x.avi", None, "allowed suffixes: .gif, .mp4"),
+    ("no-folder/x.gif", None, "is not a folder"),
+    ("x.mp4", "imageio_ffmpeg", "imageio-ffmpeg"),
+    ("x.gif", "imageio", "needs imageio: pip install imageio (or, from the evojax-rl source folder, the `video` "
+                         "extra: pip install '.[video]')"),
+])
+def test_bad_video_input_is_one_line_and_exit_2(run, name, missing, field, tmp_path, monkeypatch, capsys):
+    if missing:
+        monkeypatch.setitem(sys.modules, missing, None)  # as if not installed: importing it raises ImportError
+    assert main(["eval", str(run), "--video", str(tmp_path / name)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and field in err
+    assert not list(tmp_path.iterdir())

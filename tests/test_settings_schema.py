@@ -106,7 +106,8 @@ LAYERS = [
     {"evojax_rl.lanes", "evojax_rl.episode_queue", "evojax_rl.rollout", "evojax_rl.evaluation"},
     {"evojax_rl.generation", "evojax_rl.programs"},
     {"evojax_rl.trainer"},
-    {"evojax_rl.settings", "evojax_rl.run_dir", "evojax_rl.checkpoint", "evojax_rl.deploy", "evojax_rl.plots"},
+    {"evojax_rl.settings", "evojax_rl.run_dir", "evojax_rl.checkpoint", "evojax_rl.deploy", "evojax_rl.plots",
+     "evojax_rl.video"},
     {"evojax_rl.experiments", "evojax_rl.cli", "evojax_rl.__main__"},
 ]
 
