@@ -1,5 +1,5 @@
-"""Seeing a run: `evojax-rl plot` on finished, killed and log-only run folders, and `eval --video` (GIF and MP4 of
-the champion in Gymnasium's renderer)."""
+"""Seeing a run: `evojax-rl plot` on finished, killed and log-only run folders, `eval --video` (GIF and MP4 of the
+champion in Gymnasium's renderer), and the study plots drawn from the committed CSVs."""
 
 import shutil
 import sys
@@ -12,7 +12,9 @@ from PIL import Image
 from evojax_rl import plots, run_dir
 from evojax_rl.cli import main
 from evojax_rl.deploy import gym_returns
+from evojax_rl.experiments import STUDIES, report
 
+ROOT = Path(__file__).resolve().parent.parent
 CARTPOLE_FRAME = (600, 400)  # Gymnasium's CartPole-v1 render size, width x height
 CARTPOLE_FRAME_MS = 20  # its render_fps is 50
 
@@ -151,3 +153,21 @@ def test_bad_video_input_is_one_line_and_exit_2(run, name, missing, field, tmp_p
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and field in err
     assert not list(tmp_path.iterdir())
+
+
+def test_study_csvs_read_back_and_draw(tmp_path):
+    """Every committed study CSV reads back into what write_csv wrote, and draws."""
+    series = {"best": np.arange(24.0).reshape(2, 3, 4), "frontier_low": np.arange(48.0).reshape(2, 3, 4, 2)}
+    result = {"labels": ["a 1", "b 2"], "series": series, "env_id": "CartPole-v1"}
+    report.write_csv(tmp_path / "x.csv", result)
+    back = report.read_csv(tmp_path / "x.csv", "CartPole-v1")
+    assert back["labels"] == result["labels"] and back["env_id"] == "CartPole-v1"
+    assert set(back["series"]) == set(series)
+    for key, value in series.items():
+        np.testing.assert_array_equal(back["series"][key], value)
+    for name, study in STUDIES.items():
+        result = report.read_csv(ROOT / "docs" / "experiments" / f"{name}.csv", study.env_id)
+        assert len(result["labels"]) == len(study.variants)
+        report.write_plot(tmp_path / f"{name}.png", study, result)
+        with Image.open(tmp_path / f"{name}.png") as image:
+            assert image.size[1] > 300
