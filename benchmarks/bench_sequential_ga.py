@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
 from evojax_rl import evolve, settings  # noqa: E402
-from evojax_rl.deploy import NumpyPolicy, play_episode  # noqa: E402
+from evojax_rl.deploy import NumpyPolicy, play  # noqa: E402
 
 
 def numpy_tell(rng: np.random.Generator, population: np.ndarray, fitness: np.ndarray, config, params) -> np.ndarray:
@@ -60,7 +60,7 @@ def sequential_generation(env, spec, population: np.ndarray, episodes: int, samp
     start = time.perf_counter()
     for i, genome in enumerate(played):
         policy = NumpyPolicy(spec, genome)
-        results = [play_episode(env, policy, seed=1000 * i + e) for e in range(episodes)]
+        results = [play(env, policy, seed=1000 * i + e) for e in range(episodes)]
         fitness[i] = np.mean([r for r, _ in results])
         steps += sum(n for _, n in results)
     evaluation = (time.perf_counter() - start) * len(population) / len(played)

@@ -1,4 +1,4 @@
-"""`evojax-rl` command line: run | eval | experiment | envs | presets | settings.
+"""`evojax-rl` command line: run | eval | plot | experiment | envs | presets | settings.
 
 Every error in the user's input ends the command with one line on stderr (`evojax-rl: error: ...`, naming the
 field, the value and what is allowed) and exit status 2, before anything in a run folder is touched.
@@ -85,7 +85,15 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--gym", action="store_true", help="also evaluate in Gymnasium's own env")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--video", type=Path, metavar="FILE.gif|FILE.mp4", help=(
+        "also record the champion in Gymnasium's own renderer (implies --gym; needs the `video` extra)"))
+    ev.add_argument("--video-episodes", type=int, default=1, metavar="N", help=(
+        "episodes recorded, one after another (default 1; seeds SEED, SEED+1, ... as --gym's)"))
     _add_cache_flag(ev)
+
+    pl = sub.add_parser("plot", help="draw a run's log (also of a run in progress or killed)")
+    pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    pl.add_argument("--out", type=Path, metavar="FILE.png", help="the image (default RUN_DIR/log.png; .pdf, .svg too)")
 
     ex = sub.add_parser("experiment", help="rerun one of the paper's studies (or `list`)")
     ex.add_argument("name", metavar="NAME", help="a study name, `all`, or `list`")
@@ -269,10 +277,17 @@ def cmd_run(args) -> int:
 def cmd_eval(args) -> int:
     from evojax_rl import run_dir
 
+    args.gym = args.gym or args.video is not None  # the video is Gymnasium's rendering, so it is scored there too
     try:
         env_id, spec, genome = run_dir.load_champion(args.run_dir)
         if args.episodes < 1:
             raise ValueError(f"--episodes: {args.episodes} is out of range; allowed: >= 1")
+        if args.video is not None:
+            from evojax_rl import video
+
+            video.check(args.video)
+            if args.video_episodes < 1:
+                raise ValueError(f"--video-episodes: {args.video_episodes} is out of range; allowed: >= 1")
         import envs
 
         env = envs.make(env_id)
@@ -302,6 +317,10 @@ def cmd_eval(args) -> int:
         gym = gym_returns(env_id, spec, genome, args.episodes, args.seed)
         results.append({"env_id": env_id, "backend": "gymnasium", "episodes": args.episodes,
                         "mean_return": float(gym.mean()), "std_return": float(gym.std())})
+    if args.video is not None:
+        played, fps = video.record(args.video, env_id, spec, genome, args.video_episodes, args.seed)
+        print(f"evojax-rl: wrote {args.video}: {len(played)} episode(s), {sum(n + 1 for _, n in played)} frames "
+              f"at {fps:g} fps, returns {', '.join(f'{r:.2f}' for r, _ in played)}", file=sys.stderr)
     if args.json:
         top = dict(results[-1])
         if args.gym:
@@ -311,6 +330,17 @@ def cmd_eval(args) -> int:
         for r in results:
             print(f"{r['env_id']} [{r['backend']}]: {r['mean_return']:.2f} ± {r['std_return']:.2f} "
                   f"over {r['episodes']} episodes")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from evojax_rl import plots
+
+    try:
+        out, generations = plots.plot_run(args.run_dir, args.out)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    print(f"{out}: {generations} generations")
     return 0
 
 
@@ -390,7 +420,7 @@ def cmd_settings(args) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    commands = {"run": cmd_run, "eval": cmd_eval, "experiment": cmd_experiment, "envs": cmd_envs,
+    commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "envs": cmd_envs,
                 "presets": cmd_presets, "settings": cmd_settings}
     _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
     try:
