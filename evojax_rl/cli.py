@@ -74,6 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--checkpoint-every", type=int, metavar="K", help=(
         "checkpoint every K generations (0: never; default: once a minute of work has passed), always at the "
         "start and at the end"))
+    run.add_argument("--tensorboard", nargs="?", const="", metavar="DIR", help=(
+        "also log each generation for TensorBoard, to DIR (default RUN_DIR/tensorboard; needs the tensorboard extra)"))
     run.add_argument("--devices", type=int, metavar="N", help=(
         "shard the population over the first N devices (default: all local devices, on a CPU one per core; N "
         "must divide the population, and the default uses the most devices that do)"))
@@ -208,6 +210,10 @@ def cmd_run(args) -> int:
         if args.checkpoint_every is not None and args.checkpoint_every < 0:
             raise ValueError(f"--checkpoint-every: {args.checkpoint_every} is out of range; allowed: >= 0")
         mesh = _mesh(args.devices, config.pop_size)
+        if args.tensorboard is not None:
+            from evojax_rl.tensorboard_log import writer_class
+
+            writer_class()  # a missing extra is bad input: said before anything is written
         snapshot = None
         if args.resume:
             import jax
@@ -228,11 +234,18 @@ def cmd_run(args) -> int:
     checkpoint.discard_partial(out)
     if snapshot is None:
         run_dir.write_config(out, env_id, resolved)
+    done = len(snapshot.history) if snapshot else 0
     log = run_dir.LogWriter(out, snapshot.history if snapshot else ())
-    bar, progress = _progress(termination.generations, len(snapshot.history) if snapshot else 0, args.quiet)
+    bar, progress = _progress(termination.generations, done, args.quiet)
+    loggers = [log]
+    if args.tensorboard is not None:
+        from evojax_rl.tensorboard_log import TensorBoardLog
+
+        loggers.append(TensorBoardLog(Path(args.tensorboard) if args.tensorboard else out / "tensorboard", done))
 
     def on_generation(generation, metrics):
-        log(generation, metrics)
+        for logger in loggers:
+            logger(generation, metrics)
         progress(generation, metrics)
 
     saver = checkpoint.Saver(out, {"env_id": env_id, "settings": resolved}, args.checkpoint_every,
@@ -241,7 +254,8 @@ def cmd_run(args) -> int:
         result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=resolved["seed"],
                                 progress_fn=on_generation, init_state=snapshot, snapshot_fn=saver, mesh=mesh)
     finally:
-        log.close()
+        for logger in loggers:
+            logger.close()
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - wall
