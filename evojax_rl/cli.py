@@ -1,4 +1,4 @@
-"""`evojax-rl` command line: run | eval | plot | experiment | envs | presets | settings.
+"""`evojax-rl` command line: run | eval | plot | experiment | sweep | envs | presets | settings.
 
 Every error in the user's input ends the command with one line on stderr (`evojax-rl: error: ...`, naming the
 field, the value and what is allowed) and exit status 2, before anything in a run folder is touched.
@@ -105,6 +105,29 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
                     help="override a setting for every variant (repeatable)")
     _add_cache_flag(ex)
+
+    sw = sub.add_parser("sweep", help="run a grid or random sample of settings x seeds, batched", description=(
+        "Sweep settings: every grid combination (and/or --samples random draws) x --seeds seeds, on top of the "
+        "env's tuned preset, --preset, --config and --set. Settings that differ only in numbers run as one "
+        "vmapped program; each other difference (pop, network, operator kinds, eval.*) is a program of its own."))
+    sw.add_argument("env_id", metavar="ENV_ID", nargs="?", help="the env (optional with --resume)")
+    sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...", help=(
+        "values of one setting, e.g. --grid mutation.rate=0.05,0.1,0.2 (repeatable: every combination)"))
+    sw.add_argument("--sample", action="append", default=[], metavar="KEY=SPEC", help=(
+        "draw a setting --samples times: KEY=log:LOW:HIGH, KEY=uniform:LOW:HIGH or KEY=choice:A,B (repeatable)"))
+    sw.add_argument("--samples", type=int, metavar="N", help="random draws of the --sample keys")
+    sw.add_argument("--seeds", type=int, metavar="N", help="seeds per setting: seed, seed+1, ... (default 5)")
+    sw.add_argument("--file", type=Path, metavar="SWEEP.toml", help="[grid], [sample], seeds and samples")
+    sw.add_argument("--preset", help="a named preset under every setting (see `evojax-rl presets`)")
+    sw.add_argument("--config", type=Path, metavar="FILE.toml", help="a settings file under every setting")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
+                    help="a base setting of every run, e.g. --set generations=20 (repeatable)")
+    sw.add_argument("--out", type=Path, metavar="DIR", help="sweep folder (default runs/sweep-ENV_ID-TIME)")
+    sw.add_argument("--resume", action="store_true", help=(
+        "finish the sweep in --out DIR: skip its finished groups, run the rest (flags given must match it)"))
+    sw.add_argument("--top", type=int, default=10, metavar="K", help="settings in the printed table (default 10)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_cache_flag(sw)
 
     sub.add_parser("envs", help="list the environments")
     sub.add_parser("presets", help="list the presets")
@@ -398,6 +421,24 @@ def cmd_experiment(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from evojax_rl import sweep
+
+    try:
+        if args.top < 1:
+            raise ValueError(f"--top: {args.top} is out of range; allowed: >= 1")
+        job = sweep.prepare(args.env_id, grid=args.grid, sample=args.sample, samples=args.samples, seeds=args.seeds,
+                            file=args.file, preset=args.preset, config=args.config, assignments=args.assignments,
+                            out=args.out, resume=args.resume)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    from evojax_rl import compile_cache
+
+    compile_cache.enable(args.compile_cache)
+    print(sweep.execute(job, quiet=args.quiet, top=args.top).text)
+    return 0
+
+
 def cmd_envs(args) -> int:
     import envs
     from envs import brax_bridge
@@ -434,8 +475,8 @@ def cmd_settings(args) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "envs": cmd_envs,
-                "presets": cmd_presets, "settings": cmd_settings}
+    commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "sweep": cmd_sweep,
+                "envs": cmd_envs, "presets": cmd_presets, "settings": cmd_settings}
     _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
     try:
         args = _parser().parse_args(argv)
