@@ -34,7 +34,7 @@ def test_grid_runs_as_one_batched_program_and_writes_table_csv_and_plots(tmp_pat
     assert main(["sweep", "CartPole-v1", *GRID, *SMALL, "--out", str(out)]) == 0
     printed, progress = capsys.readouterr()
     assert "16 settings x 4 seeds = 64 runs in 1 program(s)" in printed  # numbers only: one vmapped program
-    assert "compiling group 1/1 (64 runs)" in progress and "running group 1/1" in progress
+    assert "compiling group 1/1 (64 runs x 3 generations)" in progress and "running group 1/1" in progress
     assert json.loads((out / "sweep.json").read_text())["groups"] == [list(range(16))]
 
     rows = _rows(out / "runs.csv")
@@ -68,8 +68,10 @@ def test_grid_runs_as_one_batched_program_and_writes_table_csv_and_plots(tmp_pat
     assert table[0].startswith("CartPole-v1: top 10 of 16 settings by final best fitness")
     finals = {(r["mutation.rate"], r["mutation.sigma"]): [] for r in rows}
     for r in rows:
-        finals[r["mutation.rate"], r["mutation.sigma"]].append(float(r["final_best_fitness"]))
-    top = max(finals, key=lambda k: np.mean(finals[k]))
+        finals[r["mutation.rate"], r["mutation.sigma"]].append((float(r["final_best_fitness"]),
+                                                                 float(r["final_mean_fitness"])))
+    top = max(finals, key=lambda k: tuple(np.mean(finals[k], axis=0)))  # ties: the final population's mean
+    finals = {k: [best for best, _ in v] for k, v in finals.items()}
     first = table[2].split()
     assert first[:3] == ["1", f"{float(top[0]):.4g}", f"{float(top[1]):.4g}"]
     assert first[3] == f"{np.mean(finals[top]):.1f}" and first[5] == f"{np.std(finals[top]):.1f}"

@@ -17,12 +17,14 @@ old file, so runs.csv always holds whole groups; a group counts as finished when
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import datetime
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Optional, Sequence
@@ -253,6 +255,25 @@ def _group_rows(sweep: Sweep, group: int, members: list[int], series: dict[str, 
     return runs, curves
 
 
+@contextlib.contextmanager
+def _ticking(bar):
+    """Redraws `bar` every second meanwhile: a group is one program that reports nothing until it ends (minutes at
+    full size), so its elapsed time is what shows it is running."""
+    stop = threading.Event()
+
+    def tick():
+        while not stop.wait(1.0):
+            bar.refresh()
+
+    thread = threading.Thread(target=tick, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
 def _order(row: dict[str, str]) -> tuple[int, int]:
     """The files' row order: setting, then seed (whichever group finished first)."""
     return int(row["setting"]), int(row["seed"])
@@ -290,14 +311,17 @@ def execute(sweep: Sweep, quiet: bool = False, top: int = 10) -> Outcome:
     for g, (config, evaluation, members) in enumerate(sweep.groups):
         if g in sweep.finished:
             continue
-        bar.set_description(f"compiling group {g + 1}/{n} ({len(members) * plan.seeds} runs)")
+        what = f"group {g + 1}/{n} ({len(members) * plan.seeds} runs x {config.generations} generations)"
+        bar.set_description(f"compiling {what}")
         began, ran = time.perf_counter(), []
 
         def on_compiled():
             ran.append(time.perf_counter())
-            bar.set_description(f"running group {g + 1}/{n} ({len(members) * plan.seeds} runs)")
+            bar.set_description(f"running {what}")
 
-        series = runner.run_group(config, evaluation, task, [sweep.params[i] for i in members], keys, on_compiled)
+        with _ticking(bar):
+            series = runner.run_group(config, evaluation, task, [sweep.params[i] for i in members], keys,
+                                      on_compiled)
         new_rows, new_curves = _group_rows(sweep, g, members, series, ran[0] - began, time.perf_counter() - ran[0])
         curves = sorted(curves + new_curves, key=lambda r: (*_order(r), int(r["generation"])))
         rows = sorted(rows + new_rows, key=_order)
