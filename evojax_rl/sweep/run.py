@@ -140,6 +140,9 @@ def _stored_plan(out: Optional[Path], env_id: Optional[str], found: dict[str, An
     except FileNotFoundError:
         raise ValueError(f"--resume: {str(out)!r} holds no sweep (no sweep.json); allowed: the --out folder of an "
                          "earlier sweep") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"--resume: {str(out / 'sweep.json')!r} is corrupt ({type(err).__name__}: {err}); allowed: "
+                         "the sweep.json a sweep wrote") from None
     stored_json = stored.to_json()
     given = {"ENV_ID": (env_id, stored.env_id), "--seeds": (seeds, stored.seeds),
              "--samples": (samples, stored_json["samples"] or None),
@@ -257,12 +260,14 @@ def _group_rows(sweep: Sweep, group: int, members: list[int], series: dict[str, 
 
 @contextlib.contextmanager
 def _ticking(bar):
-    """Redraws `bar` every second meanwhile: a group is one program that reports nothing until it ends (minutes at
-    full size), so its elapsed time is what shows it is running."""
+    """Redraws `bar` every second meanwhile (every 30 s into a log file, where each redraw is a line): a group is
+    one program that reports nothing until it ends (minutes at full size), so its elapsed time is what shows it is
+    running."""
     stop = threading.Event()
+    interval = 1.0 if sys.stderr.isatty() else 30.0
 
     def tick():
-        while not stop.wait(1.0):
+        while not stop.wait(interval):
             bar.refresh()
 
     thread = threading.Thread(target=tick, daemon=True)
