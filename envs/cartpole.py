@@ -91,4 +91,7 @@ def make() -> Env:
         reward_threshold=475.0,
         obs_low=(-2.4, -3.0, -0.21, -3.5),
         obs_high=(2.4, 3.0, 0.21, 3.5),
+        # Gymnasium's space: twice the termination thresholds for position and angle, velocities unbounded.
+        obs_space_low=(-2 * Params.x_threshold, -math.inf, -2 * Params.theta_threshold_radians, -math.inf),
+        obs_space_high=(2 * Params.x_threshold, math.inf, 2 * Params.theta_threshold_radians, math.inf),
     )

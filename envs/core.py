@@ -39,6 +39,8 @@ class Env:
       reward_threshold: Gymnasium's `reward_threshold` (the return at which the task counts as solved).
       obs_low, obs_high: `[obs_size]` tuples, a typical range of each observation entry; used as the
         per-dimension scale of frontier-based exploration (not hard bounds).
+      obs_space_low, obs_space_high: `[obs_size]` tuples, the bounds of Gymnasium's `observation_space` for this id
+        (`math.inf` where Gymnasium's is unbounded); the Gymnasium and gymnax faces build their spaces from them.
     """
 
     env_id: str
@@ -51,6 +53,8 @@ class Env:
     reward_threshold: float
     obs_low: tuple[float, ...]
     obs_high: tuple[float, ...]
+    obs_space_low: tuple[float, ...]
+    obs_space_high: tuple[float, ...]
 
     @property
     def discrete(self) -> bool:

@@ -74,4 +74,6 @@ def make() -> Env:
         reward_threshold=-110.0,
         obs_low=(-1.2, -0.07),
         obs_high=(0.6, 0.07),
+        obs_space_low=(Params.min_position, -Params.max_speed),
+        obs_space_high=(Params.max_position, Params.max_speed),
     )

@@ -22,6 +22,8 @@ function and allows one TOI event per body and step; the baseline edge at y = 0 
 body's contacts is approximated by edge index. Measured fidelity and speed: benchmarks/results_lunar_lander.md.
 """
 
+import math
+
 from envs.core import Env
 from envs.lunar_lander.env import Params, State, reset, reset_from_draws, step_continuous, step_discrete, \
     step_from_draws
@@ -36,17 +38,21 @@ from envs.spaces import Box, Discrete
 # 50, against +140 at generation 20 with these ranges).
 OBS_LOW = (-1.0, 0.0, -1.0, -1.0, -0.5, -0.5, 0.0, 0.0)
 OBS_HIGH = (1.0, 1.5, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0)
+# Gymnasium's observation_space bounds (LunarLander-v3 and LunarLanderContinuous-v3 share them).
+OBS_SPACE_LOW = (-2.5, -2.5, -10.0, -10.0, -2 * math.pi, -10.0, -0.0, -0.0)
+OBS_SPACE_HIGH = (2.5, 2.5, 10.0, 10.0, 2 * math.pi, 10.0, 1.0, 1.0)
 
 
 def make_discrete() -> Env:
     return Env(env_id="LunarLander-v3", reset=reset, step=step_discrete, default_params=Params(), obs_size=8,
-               action_space=Discrete(4), time_limit=1000, reward_threshold=200.0, obs_low=OBS_LOW, obs_high=OBS_HIGH)
+               action_space=Discrete(4), time_limit=1000, reward_threshold=200.0, obs_low=OBS_LOW, obs_high=OBS_HIGH,
+               obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH)
 
 
 def make_continuous() -> Env:
     return Env(env_id="LunarLanderContinuous-v3", reset=reset, step=step_continuous, default_params=Params(),
                obs_size=8, action_space=Box(2, -1.0, 1.0), time_limit=1000, reward_threshold=200.0,
-               obs_low=OBS_LOW, obs_high=OBS_HIGH)
+               obs_low=OBS_LOW, obs_high=OBS_HIGH, obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH)
 
 
 __all__ = ["Params", "State", "make_continuous", "make_discrete", "reset", "reset_from_draws", "step_continuous",
