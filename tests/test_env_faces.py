@@ -5,6 +5,7 @@ import gymnasium
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_reset_seed_determinism, data_equivalence
 from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
@@ -135,20 +136,19 @@ def test_cartpole_through_gymnasium_face_matches_gymnasium_step_by_step():
 
 
 def test_gymnasium_face_reset_mask_and_action_checks():
-    vec = envs.to_gymnasium("CartPole-v1", 4)
-    obs, _ = vec.reset(seed=3)
+    vec = envs.to_gymnasium("CartPole-v1", 8)
+    vec.reset(seed=3)
     for _ in range(3):
-        stepped, *_ = vec.step(np.ones(4, np.int64))
-    mask = np.array([True, False, True, False])
+        stepped, *_ = vec.step(np.ones(8, np.int64))
+    mask = np.arange(8) % 2 == 0
     partial, _ = vec.reset(options={"reset_mask": mask})
     np.testing.assert_array_equal(partial[~mask], stepped[~mask])
-    assert np.all(np.abs(partial[mask]) <= 0.05) and np.all(np.asarray(vec.state.time) == [0, 3, 0, 3])
-    for bad in (np.ones(3, np.int64), np.full(4, 2), np.full(4, 0.5)):
-        try:
+    assert np.all(np.abs(partial[mask]) <= 0.05) and np.all(np.asarray(vec.state.time) == np.where(mask, 0, 3))
+    for bad in (np.ones(7, np.int64), np.full(8, 2), np.full(8, 0.5)):  # wrong shape, out of range, not integer
+        with pytest.raises(ValueError):
             vec.step(bad)
-        except ValueError:
-            continue
-        raise AssertionError(f"accepted {bad!r}")
+    with pytest.raises(ValueError):
+        vec.reset(options={"low": -0.1})  # Gymnasium's CartPole option, not supported here
 
 
 def test_cartpole_through_gymnax_face_under_jit_vmap_scan():
