@@ -8,8 +8,7 @@ It follows Gymnasium 1.x's vector API with its default autoreset mode, `Autorese
 (https://farama.org/Vector-Autoreset-Mode): the step after a sub-env terminates or truncates ignores that env's
 action, resets it and returns the reset observation with reward 0 and both flags false. Rewards are float64 and the
 flags bool, as Gymnasium's `SyncVectorEnv` returns them; truncation comes from the env's own time limit. Each
-`step` is one compiled call for all sub-envs (`jax.vmap` inside `jax.jit`), plus one compiled reset of them
-after a step where some episode ended.
+`step` is one compiled call for all sub-envs (`jax.vmap` inside `jax.jit`).
 
 Gymnasium's own bridge, `gymnasium.envs.functional_jax_env.FunctionalJaxVectorEnv`, is not used as the base: it
 takes a `FuncEnv` whose step is split into separate transition / reward / terminal / observation functions (ours
@@ -53,15 +52,13 @@ def _where(mask: jax.Array, a: Any, b: Any) -> Any:
 
 @functools.lru_cache(maxsize=None)
 def _compiled(env: Env):
-    """`(reset, step)` of a task, jitted with its default params built in; cached per task, so every VectorEnv of
-    it shares the compiles. Built-in params halve both a call's dispatch cost (only arrays are passed) and
-    LunarLander's compile time (its step: 47 s -> 25 s, measured on a busy 2-core machine).
+    """`(reset, step)` of a task, jitted with its default params built in (a call then passes only arrays, half
+    the dispatch cost of also passing `Params`); cached per task, so every VectorEnv of it shares the compiles.
 
     reset(key, num_envs) -> (key, obs float32 [num_envs, obs_size], state): new episodes for all sub-envs.
-    step(key, state, fresh, ended, action) -> (key, state, obs, reward float32, terminated bool, truncated bool,
-      ended): one vector step with next-step autoreset. `ended [num_envs] bool` marks the envs whose last step
-      ended an episode: they take `fresh`, an unused `(obs, state)` draw of `reset`, instead of stepping. All
-      `[num_envs]` but `obs`.
+    step(key, state, ended, action) -> (key, state, obs, reward float32, terminated bool, truncated bool, ended):
+      one vector step with next-step autoreset; `ended [num_envs] bool` marks the envs whose last step ended an
+      episode (and is returned for the next step). All `[num_envs]` but `obs`.
     """
     params = env.default_params
 
@@ -70,11 +67,19 @@ def _compiled(env: Env):
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(sub, num_envs), params)
         return key, obs, state
 
-    def step(key, state, fresh, ended, action):
-        key, sub = jax.random.split(key)
+    def step(key, state, ended, action):
+        num_envs = ended.shape[0]
+        key, step_key, reset_key = jax.random.split(key, 3)
         stepped_obs, stepped, reward, terminated, truncated = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-            jax.random.split(sub, ended.shape[0]), state, action, params)
-        obs, state = _where(ended, fresh, (stepped_obs, stepped))
+            jax.random.split(step_key, num_envs), state, action, params)
+
+        def restart(stepped_pair):
+            fresh = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(reset_key, num_envs), params)
+            return _where(ended, fresh, stepped_pair)
+
+        # A real branch (outside vmap): the resets, which cost about a step each, run only on steps where some env
+        # starts a new episode.
+        obs, state = jax.lax.cond(jnp.any(ended), restart, lambda pair: pair, (stepped_obs, stepped))
         reward = jnp.where(ended, 0.0, reward)
         terminated, truncated = terminated & ~ended, truncated & ~ended
         return key, state, obs, reward, terminated, truncated, terminated | truncated
@@ -109,7 +114,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._reset, self._step = _compiled(env)
         self.state = None
-        self._key = self._obs = self._ended = self._fresh = None
+        self._key = self._obs = self._ended = None
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         """New episodes; returns `(obs float32 [num_envs, obs_size], {})`.
@@ -138,8 +143,6 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         else:
             self._obs, self.state = _where(jnp.asarray(mask), (obs, state), (self._obs, self.state))
             self._ended = self._ended & ~mask
-        # The draws not taken by a restarted env are unused: the next step's autoresets may take them.
-        self._fresh = (obs, state)
         return np.array(self._obs), {}
 
     def step(self, actions):
@@ -156,14 +159,8 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         # NumPy casts and reads: jnp.asarray and jax.device_get would each add 25-35 us to a ~100 us CartPole step.
         action = actions.astype(np.int32 if self.env.discrete else np.float32)
         self._key, self.state, self._obs, reward, terminated, truncated, self._ended = self._step(
-            self._key, self.state, self._fresh, self._ended, action)
-        terminated, truncated = np.array(terminated), np.array(truncated)
-        if np.any(terminated | truncated):
-            # The next step restarts these envs. Drawing their episodes here, in the separate reset program, rather
-            # than inside the step program keeps LunarLander's step compile at 25 s instead of 35 s.
-            self._key, *fresh = self._reset(self._key, self.num_envs)
-            self._fresh = tuple(fresh)
-        return np.array(self._obs), np.asarray(reward, np.float64), terminated, truncated, {}
+            self._key, self.state, self._ended, action)
+        return (np.array(self._obs), np.asarray(reward, np.float64), np.array(terminated), np.array(truncated), {})
 
     def __repr__(self) -> str:
         return f"envs.VectorEnv({self.env.env_id}, num_envs={self.num_envs})"
