@@ -84,8 +84,7 @@ def _step(env: Env, key: jax.Array, state: Any, action: jax.Array, params: Any):
     state = jax.tree.map(lambda fresh, old: jnp.where(done, fresh, old), reset_state, state)
     obs = jnp.where(done, reset_obs, obs)
     # gymnax's `discount` is 0 on any episode end (its `done` merges both reasons); the split is kept alongside.
-    info = {"discount": (~done).astype(jnp.float32), "terminated": terminated,
-            "truncated": truncated}
+    info = {"discount": (~done).astype(jnp.float32), "terminated": terminated, "truncated": truncated}
     return obs, state, reward, done, info
 
 
