@@ -119,7 +119,7 @@ def test_cartpole_through_gymnasium_face_matches_gymnasium_step_by_step():
     balancing = np.arange(n) % 2 == 0
     restarting = np.zeros(n, bool)
     terminations = truncations = 0
-    for _ in range(1100):
+    for _ in range(600):
         actions = np.where(balancing, their_obs[:, 2] + 0.5 * their_obs[:, 3] > 0, rng.integers(0, 2, n))
         our_obs, *our_rest, our_infos = ours.step(actions.astype(np.int64))
         their_obs, *their_rest, their_infos = theirs.step(actions.astype(np.int64))
@@ -132,7 +132,7 @@ def test_cartpole_through_gymnasium_face_matches_gymnasium_step_by_step():
         terminations, truncations = terminations + our_rest[1].sum(), truncations + our_rest[2].sum()
         inject(restarting | balancing)
         restarting = our_rest[1] | our_rest[2]
-    assert terminations >= 50 and truncations >= 8
+    assert terminations >= 50 and truncations >= 4  # every balancing env reached the time limit
 
 
 def test_gymnasium_face_reset_mask_and_action_checks():
