@@ -15,7 +15,8 @@ Functions are written for one agent; batch them with `jax.vmap`.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, Union
+import math
+from typing import Any, Callable, Optional, Union
 
 import jax
 
@@ -40,7 +41,8 @@ class Env:
       obs_low, obs_high: `[obs_size]` tuples, a typical range of each observation entry; used as the
         per-dimension scale of frontier-based exploration (not hard bounds).
       obs_space_low, obs_space_high: `[obs_size]` tuples, the bounds of Gymnasium's `observation_space` for this id
-        (`math.inf` where Gymnasium's is unbounded); the Gymnasium and gymnax faces build their spaces from them.
+        (`math.inf` where Gymnasium's is unbounded); None for a task without one (a Brax task, a user's): unbounded.
+        The Gymnasium and gymnax faces build their observation spaces from `obs_bounds`.
     """
 
     env_id: str
@@ -53,9 +55,14 @@ class Env:
     reward_threshold: float
     obs_low: tuple[float, ...]
     obs_high: tuple[float, ...]
-    obs_space_low: tuple[float, ...]
-    obs_space_high: tuple[float, ...]
+    obs_space_low: Optional[tuple[float, ...]] = None
+    obs_space_high: Optional[tuple[float, ...]] = None
 
     @property
     def discrete(self) -> bool:
         return isinstance(self.action_space, Discrete)
+
+    @property
+    def obs_bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """`(low, high)`, `[obs_size]` tuples each: `obs_space_low/high`, or -inf/inf where they are None."""
+        return (self.obs_space_low or (-math.inf,) * self.obs_size, self.obs_space_high or (math.inf,) * self.obs_size)

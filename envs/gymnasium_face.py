@@ -90,8 +90,8 @@ def _compiled(env: Env):
 class VectorEnv(gymnasium.vector.VectorEnv):
     """`num_envs` copies of one `envs` task behind Gymnasium's vector API (see the module docstring).
 
-    Spaces: `single_observation_space` is `Box(obs_space_low, obs_space_high, (obs_size,), float32)`, equal to
-    Gymnasium's for the same id; `single_action_space` is `Discrete(n)` or `Box(low, high, (dim,), float32)`;
+    Spaces: `single_observation_space` is `Box(*env.obs_bounds, (obs_size,), float32)`, equal to Gymnasium's for
+    the same id; `single_action_space` is `Discrete(n)` or `Box(low, high, (dim,), float32)`;
     `observation_space` / `action_space` batch them (`Box [num_envs, obs_size]`, `MultiDiscrete [num_envs]` or
     `Box [num_envs, dim]`) with `gymnasium.vector.utils.batch_space`.
 
@@ -105,8 +105,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     def __init__(self, env: Env, num_envs: int):
         self.env, self.num_envs = env, num_envs
         self.metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
-        self.single_observation_space = gymnasium.spaces.Box(
-            np.array(env.obs_space_low, np.float32), np.array(env.obs_space_high, np.float32), dtype=np.float32)
+        low, high = env.obs_bounds
+        self.single_observation_space = gymnasium.spaces.Box(np.array(low, np.float32), np.array(high, np.float32),
+                                                             dtype=np.float32)
         space = env.action_space
         self.single_action_space = (gymnasium.spaces.Discrete(space.n) if env.discrete else
                                     gymnasium.spaces.Box(space.low, space.high, (space.dim,), np.float32))

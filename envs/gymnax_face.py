@@ -121,9 +121,9 @@ class GymnaxEnv:
         return _step(self.env, key, state, action, self.default_params if params is None else params)
 
     def observation_space(self, params: Optional[Any] = None) -> Box:
-        """Gymnasium's observation bounds for this id (`Env.obs_space_low/high`), shape `(obs_size,)`."""
-        return Box(np.array(self.env.obs_space_low, np.float32), np.array(self.env.obs_space_high, np.float32),
-                   (self.env.obs_size,))
+        """Gymnasium's observation bounds for this id (`Env.obs_bounds`), shape `(obs_size,)`."""
+        low, high = self.env.obs_bounds
+        return Box(np.array(low, np.float32), np.array(high, np.float32), (self.env.obs_size,))
 
     def action_space(self, params: Optional[Any] = None) -> Union[Discrete, Box]:
         space = self.env.action_space

@@ -1,6 +1,8 @@
 """The Gymnasium and gymnax faces of `envs`: Gymnasium's vector API and gymnax's interface, driven as their own code
 drives them, and CartPole-v1 through the Gymnasium face stepped side by side with Gymnasium's own."""
 
+import dataclasses
+
 import gymnasium
 import jax
 import jax.numpy as jnp
@@ -149,6 +151,14 @@ def test_gymnasium_face_reset_mask_and_action_checks():
             vec.step(bad)
     with pytest.raises(ValueError):
         vec.reset(options={"low": -0.1})  # Gymnasium's CartPole option, not supported here
+
+
+def test_a_task_without_gymnasium_bounds_gets_unbounded_observation_spaces():
+    env = dataclasses.replace(envs.make("MountainCar-v0"), obs_space_low=None, obs_space_high=None)  # as a user's
+    space = envs.to_gymnasium(env, 2).single_observation_space
+    gymnax_space = envs.to_gymnax(env).observation_space(env.default_params)
+    for low, high in ((space.low, space.high), (gymnax_space.low, gymnax_space.high)):
+        assert np.all(low == -np.inf) and np.all(high == np.inf) and low.shape == (2,)
 
 
 def test_cartpole_through_gymnax_face_under_jit_vmap_scan():
