@@ -24,7 +24,7 @@ from evojax_rl.evaluation import EvalConfig, Task, horizon
 from evojax_rl.ga import GAConfig, GAParams, GAState
 from evojax_rl.generation import finish, generation_step, split_key
 from evojax_rl.rollout import episode_returns, returns_chunk, rollout_stats
-from evojax_rl.sharding import POP_AXIS, pad_rows, replicated, state_shardings
+from evojax_rl.sharding import POP_AXIS, pad_rows, place, replicated, state_shardings, to_host
 
 
 def compile_concurrently(*lowered):
@@ -56,7 +56,7 @@ class Fused:
             step = jax.jit(run_step)
         else:
             shardings = state_shardings(state, config.pop_size, task.mesh)
-            state = jax.device_put(state, shardings)
+            state = place(state, shardings)
             metrics = jax.eval_shape(run_step, state, params)[1]
             step = jax.jit(run_step, in_shardings=(shardings, replicated(params, task.mesh)),
                            out_shardings=(shardings, replicated(metrics, task.mesh)))
@@ -72,7 +72,7 @@ class Fused:
 
     def returns(self, key: jax.Array, genomes: np.ndarray) -> np.ndarray:
         """`[n, episodes]` returns of `genomes [candidates + 1, D]`, every genome on the same fresh episodes."""
-        return np.asarray(self._returns(key, genomes))
+        return to_host(self._returns(key, genomes))
 
 
 class Queued:
@@ -115,7 +115,7 @@ class Queued:
             self.split = NamedSharding(task.mesh, PartitionSpec(POP_AXIS))
             every = NamedSharding(task.mesh, PartitionSpec())
             on_state = state_shardings(state, config.pop_size, task.mesh)
-            state = jax.device_put(state, on_state)
+            state = place(state, on_state)
             jitted = [jax.jit(prepare, in_shardings=(on_state,), out_shardings=(on_state, self.split, every)),
                       jax.jit(evaluate, in_shardings=(self.split, self.split, every), out_shardings=self.split),
                       jax.jit(tell, in_shardings=(on_state, self.split, self.split, every),
@@ -171,13 +171,13 @@ class Queued:
             queue = jax.tree.map(lambda x: x[call], calls)
             sums, _ = self._evaluate(self._place(queue), table, step_cap)
             count = int(queue.count[0])
-            returns.append(np.asarray(sums["ret"]).reshape(self.devices, self.capacity)[:, :count])
+            returns.append(to_host(sums["ret"]).reshape(self.devices, self.capacity)[:, :count])
         per_item = np.concatenate(returns, axis=1)  # [devices, items]: each device's candidates, one after another
         return per_item.reshape(-1, self.episodes)[:n]
 
     def _place(self, tree):
         """`tree`'s leaves split over the mesh by their first axis (as the evaluation program takes them)."""
-        return tree if self.split is None else jax.device_put(tree, jax.tree.map(lambda _: self.split, tree))
+        return tree if self.split is None else place(tree, self.split)
 
 
 def for_run(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,

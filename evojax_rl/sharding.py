@@ -2,8 +2,9 @@
 
 On a CPU, XLA runs one device's loop on about one core, so the CLI exposes one CPU device per core
 (`--xla_force_host_platform_device_count`) and the population is split over them; on GPUs/TPUs the same mesh spans
-the accelerators. Several hosts run the same program after `jax.distributed.initialize()`, and `jax.devices()`
-then lists every host's devices.
+the accelerators. Several processes run the same program after `jax.distributed.initialize()` (`evojax_rl.hosts`),
+and `jax.devices()` then lists every process's devices: the mesh spans them all, each process computes its own
+devices' share, and values that every process needs whole are placed (`place`) or gathered (`to_host`) here.
 """
 
 from __future__ import annotations
@@ -13,14 +14,22 @@ from typing import Optional
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 POP_AXIS = "pop"  # the mesh axis the population (or a batch of runs) is split over
 
 
 def default_mesh(pop_size: int) -> Optional[Mesh]:
-    """A 1-D mesh over all devices when there are several and they divide `pop_size`, else None."""
+    """A 1-D mesh over all devices when there are several and they divide `pop_size`, else None.
+
+    Raises a ValueError where they do not divide it in a run of several processes: without a mesh, each process
+    would run the whole population by itself.
+    """
     devices = jax.devices()
+    if len(devices) > 1 and pop_size % len(devices) and jax.process_count() > 1:
+        raise ValueError(f"pop: {pop_size} is not allowed; allowed: a multiple of the {len(devices)} devices of "
+                         f"the run's {jax.process_count()} processes")
     if len(devices) < 2 or pop_size % len(devices):
         return None
     return Mesh(np.array(devices), (POP_AXIS,))
@@ -46,3 +55,25 @@ def state_shardings(state, pop_size: int, mesh: Mesh):
 def replicated(tree, mesh: Mesh):
     """The replicated sharding for every leaf of `tree`."""
     return jax.tree.map(lambda _: NamedSharding(mesh, PartitionSpec()), tree)
+
+
+def _identity(tree):
+    return tree
+
+
+def place(tree, shardings):
+    """`tree` laid out by `shardings` (a matching pytree, or a prefix of it), each device keeping its part.
+
+    Every process of a run holds the whole of `tree`, the same everywhere (computed from the same seed, or loaded
+    from the same file). `jax.device_put` cannot put PRNG keys onto another process's devices; an identity
+    program with these output shardings can, on one process as on several. Its leaves are numpy arrays or
+    uncommitted jax arrays (a jit's or an op's results), not arrays committed to a device by `jax.device_put`,
+    which jit refuses as on incompatible devices.
+    """
+    return jax.jit(_identity, out_shardings=shardings)(tree)
+
+
+def to_host(x: jax.Array) -> np.ndarray:
+    """The whole of `x` as a numpy array. Where `x` is split over devices of several processes, its shards are
+    gathered, so then every process must call this, in the same order (it is a collective)."""
+    return np.asarray(x) if x.is_fully_addressable else multihost_utils.process_allgather(x, tiled=True)

@@ -24,7 +24,7 @@ from evojax_rl.ga import GAConfig, GAParams, GAState
 from evojax_rl.operators import elites
 from evojax_rl.rollout import Shaping
 from evojax_rl.schema import setting
-from evojax_rl.sharding import default_mesh
+from evojax_rl.sharding import default_mesh, to_host
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
 
@@ -108,7 +108,8 @@ def evolve(
     `evaluation` (default `EvalConfig()`) says how each generation is evaluated; `termination` (default: run
     `config.generations`) when to stop and how the champion is picked.
 
-    `mesh="auto"` shards the population over all local devices when there are several (see `default_mesh`);
+    `mesh="auto"` shards the population over all devices, those of every process of a multi-process run
+    (`evojax_rl.hosts`), when there are several (see `default_mesh`);
     pass None to stay on one device or a `jax.sharding.Mesh` with axis "pop". `layout` picks the compiled
     programs (`evojax_rl.programs`: "queued" or "fused"; default: queued when `evaluation.refill`).
     """
@@ -178,7 +179,7 @@ def best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
     """
     top = evaluated[elites(state.fitness, candidates)]
     # On the host: the compiled evaluator takes them wherever it was compiled for, whatever the state's sharding.
-    genomes = np.asarray(jnp.concatenate([top, state.best_genome[None]]))
+    genomes = to_host(jnp.concatenate([top, state.best_genome[None]]))
     key_pick, key_score = jax.random.split(key)
     best = int(np.argmax(np.asarray(evaluator(key_pick, genomes)).mean(axis=1)))
     returns = np.asarray(evaluator(key_score, genomes))[best]
