@@ -18,7 +18,7 @@ import numpy as np
 
 import envs
 from envs.core import Env
-from evojax_rl import compile_cache, ga, programs, schema
+from evojax_rl import compile_cache, ga, hosts, programs, schema
 from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.ga import GAConfig, GAParams, GAState
 from evojax_rl.operators import elites
@@ -151,7 +151,7 @@ def evolve(
             if score >= termination.target:
                 stop_reason = "target"
                 break
-        if termination.time_budget and time.perf_counter() - start >= termination.time_budget:
+        if termination.time_budget and hosts.agree(time.perf_counter() - start >= termination.time_budget):
             stop_reason = "time_budget"
             break
         if termination.stagnation and since_best >= termination.stagnation:
