@@ -1,0 +1,146 @@
+"""One GA over several processes (`evojax_rl.hosts`): two processes of one CPU device each, joined over
+127.0.0.1 with gloo, give the run of one process with two CPU devices, bit for bit.
+
+The runs are subprocesses (a process joins a run before jax starts, once); this file is also their script.
+"""
+
+import hashlib
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from evojax_rl import hosts
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMEOUT_S = 240  # per run: a hang (a process waiting for a collective the other never joins) fails the test
+OVERRIDES = {"pop": 64, "generations": 3, "episodes": 2, "elites": 4, "policy.hidden": [8], "eval.chunk": 8,
+             "eval.common_episodes": False, "eval.episodes": 12, "eval.candidates": 4,
+             "termination.target": None, "termination.time_budget": 1e6}
+
+
+LAYOUTS = ("fused", "queued")
+
+
+def run_here(layout: str) -> dict:
+    """The small CartPole-v1 run of this file in `layout`, as JSON-ready numbers (every process prints them)."""
+    import envs
+    from evojax_rl import settings, trainer
+    from evojax_rl.sharding import to_host
+
+    env = envs.make("CartPole-v1")
+    resolved = settings.resolve("CartPole-v1", overrides={**OVERRIDES, "eval.refill": layout == "queued"})
+    config, params, evaluation, termination = settings.build(resolved, env)
+    result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=7, layout=layout)
+    population = to_host(result.state.population)
+    return dict(history=result.history, champion=result.champion.tolist(), score=result.champion_score,
+                std=result.champion_std, fitness=to_host(result.state.fitness).tolist(),
+                population=hashlib.sha256(population.tobytes()).hexdigest(), stop_reason=result.stop_reason)
+
+
+def main(argv: list[str]) -> None:
+    """`python test_hosts.py COORDINATOR NUM_PROCESSES PROCESS_ID`: both layouts' runs, as one JSON line."""
+    hosts.initialize(argv[0], int(argv[1]), int(argv[2]))
+    import jax
+    from evojax_rl.sharding import default_mesh
+
+    out = dict(process=jax.process_index(), devices=jax.device_count(), local=jax.local_device_count(),
+               writer=hosts.is_writer())
+    try:
+        default_mesh(OVERRIDES["pop"] + 1)
+    except ValueError as err:
+        out["odd_pop"] = str(err)
+    out.update({layout: run_here(layout) for layout in LAYOUTS})
+    print(json.dumps(out), flush=True)
+
+
+def _launch(*args: str) -> subprocess.Popen:
+    """This file as a script, with one CPU device (not the suite's two)."""
+    env = {k: v for k, v in os.environ.items() if not k.lower().endswith("_proxy")}  # gRPC to 127.0.0.1 direct
+    flags = [f for f in env.get("XLA_FLAGS", "").split() if not f.startswith("--xla_force_host_platform_device")]
+    env.update(XLA_FLAGS=" ".join([*flags, "--xla_force_host_platform_device_count=1"]), JAX_PLATFORMS="cpu",
+               PYTHONPATH=os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]))
+    return subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _results(procs: list[subprocess.Popen]) -> list[dict]:
+    """Each process's JSON line; kills them all if one fails or outlives `TIMEOUT_S`."""
+    results = []
+    try:
+        for proc in procs:
+            stdout, stderr = proc.communicate(timeout=TIMEOUT_S)
+            assert proc.returncode == 0, stderr[-3000:]
+            results.append(json.loads(stdout.strip().splitlines()[-1]))
+    finally:
+        _stop(procs)
+    return results
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_two_processes_give_the_two_device_run():
+    """Fused (CartPole's default) and queued (`eval.refill`) layouts: the per-generation metrics, the final
+    population and fitness, the champion and its score agree exactly, on both processes, with those of this
+    process's two devices (tests/conftest.py)."""
+    import jax
+
+    coordinator = f"127.0.0.1:{_free_port()}"
+    procs = [_launch(coordinator, "2", str(i)) for i in range(2)]
+    try:
+        one = {layout: run_here(layout) for layout in LAYOUTS}  # meanwhile
+    except BaseException:
+        _stop(procs)
+        raise
+    first, second = _results(procs)
+    assert jax.device_count() == 2
+    assert [(r["process"], r["devices"], r["local"], r["writer"]) for r in (first, second)] == [
+        (0, 2, 1, True), (1, 2, 1, False)]
+    assert "pop: 65 is not allowed" in first["odd_pop"]
+    for layout in LAYOUTS:
+        assert first[layout] == second[layout] == one[layout], layout
+        assert len(one[layout]["history"]) == 3 and one[layout]["stop_reason"] == "generations"
+
+
+BAD = [
+    (dict(coordinator="127.0.0.1"), "coordinator"),
+    (dict(coordinator=":1234"), "coordinator"),
+    (dict(coordinator="localhost:0"), "coordinator"),
+    (dict(coordinator="localhost:http"), "coordinator"),
+    (dict(coordinator="localhost:1234", num_processes=0, process_id=0), "num_processes"),
+    (dict(coordinator="localhost:1234", num_processes=2, process_id=2), "process_id"),
+    (dict(coordinator="localhost:1234", num_processes=2, process_id=-1), "process_id"),
+]
+
+
+@pytest.mark.parametrize("kwargs, name", BAD)
+def test_initialize_refuses_bad_input_in_one_line(kwargs, name):
+    with pytest.raises(ValueError, match=rf"^{name}: .* is not allowed; allowed: [^\n]+$"):
+        hosts.initialize(**kwargs)
+
+
+def test_initialize_without_a_coordinator_leaves_a_one_process_run(monkeypatch):
+    import jax
+
+    monkeypatch.delenv("JAX_COORDINATOR_ADDRESS", raising=False)
+    assert hosts.initialize() is False
+    assert not jax.distributed.is_initialized() and hosts.is_writer() and hosts.agree(True) and not hosts.agree(False)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
