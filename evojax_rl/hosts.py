@@ -10,12 +10,16 @@ being sent; the generation's results reach each process through XLA's collective
 
 from __future__ import annotations
 
+import itertools
 import os
 from typing import Optional
 
 import jax
 import numpy as np
+from jax._src import distributed
 from jax.experimental import multihost_utils
+
+_BARRIERS = itertools.count()  # every process passes the same barriers in the same order, so their ids agree
 
 
 def initialize(coordinator: Optional[str] = None, num_processes: Optional[int] = None,
@@ -76,3 +80,18 @@ def agree(flag: bool) -> bool:
     if jax.process_count() == 1:
         return flag
     return bool(multihost_utils.broadcast_one_to_all(np.bool_(flag)))
+
+
+def wait_for_all(name: str, timeout_s: float = 1800.0) -> None:
+    """Returns once every process of the run has called it (at once in a one-process run).
+
+    Each process reaches the run's first program spanning processes when its own compilation ends, and those
+    may end minutes apart (LunarLander compiles for 60-150 s, longer on a loaded host). Gloo gives that first
+    collective 30 s to gather every process, then fails ("Gloo context initialization failed:
+    DEADLINE_EXCEEDED"); the coordination service's barriers take a timeout, so `evolve` waits at one first.
+    It is reached through jax's private `jax._src.distributed` (jax has no public barrier that is not itself a
+    collective), as jax's own multi-process tests do.
+    """
+    if jax.process_count() == 1:
+        return
+    distributed.global_state.client.wait_at_barrier(f"evojax_rl/{name}/{next(_BARRIERS)}", int(timeout_s * 1000))

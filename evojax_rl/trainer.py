@@ -129,6 +129,7 @@ def evolve(
     with compile_cache.watch() as cache_use:
         run.compile()
     compile_s = time.perf_counter() - t0
+    hosts.wait_for_all("compiled")  # the processes' compilations end apart; their first collective waits 30 s
 
     history: list[dict[str, float]] = []
     stop_reason, best_so_far, since_best = "generations", -np.inf, 0

@@ -10,7 +10,10 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
+from typing import IO, NamedTuple
 
 import pytest
 
@@ -43,9 +46,13 @@ def run_here(layout: str) -> dict:
 
 
 def main(argv: list[str]) -> None:
-    """`python test_hosts.py COORDINATOR NUM_PROCESSES PROCESS_ID`: both layouts' runs, as one JSON line."""
+    """`python test_hosts.py COORDINATOR NUM_PROCESSES PROCESS_ID [LATE_S]`: both layouts' runs, as one JSON line;
+    the last process starts them `LATE_S` seconds after the others (a slower compilation)."""
     hosts.initialize(argv[0], int(argv[1]), int(argv[2]))
     import jax
+
+    if len(argv) > 3 and jax.process_index() == jax.process_count() - 1:
+        time.sleep(float(argv[3]))
     from evojax_rl.sharding import default_mesh
 
     out = dict(process=jax.process_index(), devices=jax.device_count(), local=jax.local_device_count(),
@@ -58,34 +65,49 @@ def main(argv: list[str]) -> None:
     print(json.dumps(out), flush=True)
 
 
-def _launch(*args: str) -> subprocess.Popen:
-    """This file as a script, with one CPU device (not the suite's two)."""
+class _Process(NamedTuple):
+    popen: subprocess.Popen
+    out: IO[str]
+    err: IO[str]
+
+
+def _launch(*args: str) -> _Process:
+    """This file as a script, with one CPU device (not the suite's two); its output goes to temporary files, which
+    never fill up and stall it as pipes would."""
     env = {k: v for k, v in os.environ.items() if not k.lower().endswith("_proxy")}  # gRPC to 127.0.0.1 direct
     flags = [f for f in env.get("XLA_FLAGS", "").split() if not f.startswith("--xla_force_host_platform_device")]
     env.update(XLA_FLAGS=" ".join([*flags, "--xla_force_host_platform_device_count=1"]), JAX_PLATFORMS="cpu",
                PYTHONPATH=os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]))
-    return subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+    out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+    return _Process(subprocess.Popen([sys.executable, __file__, *args], stdout=out, stderr=err, text=True, env=env),
+                    out, err)
 
 
-def _stop(procs: list[subprocess.Popen]) -> None:
+def _stop(procs: list[_Process]) -> None:
     for proc in procs:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        if proc.popen.poll() is None:
+            proc.popen.kill()
+            proc.popen.wait()
 
 
-def _results(procs: list[subprocess.Popen]) -> list[dict]:
-    """Each process's JSON line; kills them all if one fails or outlives `TIMEOUT_S`."""
-    results = []
+def _read(file: IO[str]) -> str:
+    file.seek(0)
+    return file.read()
+
+
+def _results(procs: list[_Process]) -> list[dict]:
+    """Each process's JSON line. Fails as soon as one process fails, killing the others (they would wait for it
+    in a collective until jax's own timeouts, minutes later), or once they outlive `TIMEOUT_S`."""
+    deadline = time.monotonic() + TIMEOUT_S
     try:
-        for proc in procs:
-            stdout, stderr = proc.communicate(timeout=TIMEOUT_S)
-            assert proc.returncode == 0, stderr[-3000:]
-            results.append(json.loads(stdout.strip().splitlines()[-1]))
+        while (codes := [proc.popen.poll() for proc in procs]).count(0) < len(procs):
+            failed = [proc for proc, code in zip(procs, codes) if code not in (None, 0)]
+            assert not failed and time.monotonic() < deadline, "\n".join(
+                f"exit {proc.popen.returncode}: {_read(proc.err)[-3000:]}" for proc in (failed or procs))
+            time.sleep(0.2)
     finally:
         _stop(procs)
-    return results
+    return [json.loads(_read(proc.out).strip().splitlines()[-1]) for proc in procs]
 
 
 def _free_port() -> int:
@@ -115,6 +137,16 @@ def test_two_processes_give_the_two_device_run():
     for layout in LAYOUTS:
         assert first[layout] == second[layout] == one[layout], layout
         assert len(one[layout]["history"]) == 3 and one[layout]["stop_reason"] == "generations"
+
+
+@pytest.mark.slow
+def test_a_process_late_by_more_than_gloos_30_s_still_joins():
+    """Gloo gives a run's first collective 30 s to gather every process; `evolve` waits for them all first
+    (`hosts.wait_for_all`), so a process whose compilation ends 40 s after the other's still joins the run."""
+    coordinator = f"127.0.0.1:{_free_port()}"
+    first, second = _results([_launch(coordinator, "2", str(i), "40") for i in range(2)])
+    for layout in LAYOUTS:
+        assert first[layout] == second[layout] and len(first[layout]["history"]) == 3, layout
 
 
 BAD = [
