@@ -27,7 +27,7 @@ _LAZY = {
     "PolicySpec": ("evojax_rl.policy", "PolicySpec"),
     "evaluate": ("evojax_rl.rollout", "evaluate"),
 }
-_SUBMODULES = ("deploy", "episode_queue", "evaluation", "fitness", "ga", "generation", "lanes", "operators",
+_SUBMODULES = ("deploy", "episode_queue", "evaluation", "fitness", "ga", "generation", "hosts", "lanes", "operators",
                "policy", "programs", "rollout", "run_dir", "schedules", "schema", "settings", "trainer")
 
 __all__ = [*_LAZY, *_SUBMODULES]

@@ -16,7 +16,6 @@ from typing import Optional
 
 import jax
 import numpy as np
-from jax._src import distributed
 from jax.experimental import multihost_utils
 
 _BARRIERS = itertools.count()  # every process passes the same barriers in the same order, so their ids agree
@@ -94,4 +93,6 @@ def wait_for_all(name: str, timeout_s: float = 1800.0) -> None:
     """
     if jax.process_count() == 1:
         return
+    from jax._src import distributed  # private: imported only where needed, so a jax that moves it breaks no other run
+
     distributed.global_state.client.wait_at_barrier(f"evojax_rl/{name}/{next(_BARRIERS)}", int(timeout_s * 1000))
