@@ -100,7 +100,8 @@ def test_readme_lists_exactly_the_declared_settings():
 # Each package module's layer; a module may import only its own layer or lower ones.
 LAYERS = [
     {"envs"},
-    {"evojax_rl.schema", "evojax_rl.policy", "evojax_rl.schedules", "evojax_rl.sharding", "evojax_rl.compile_cache"},
+    {"evojax_rl.schema", "evojax_rl.policy", "evojax_rl.schedules", "evojax_rl.sharding", "evojax_rl.compile_cache",
+     "evojax_rl.hosts"},
     {"evojax_rl.operators", "evojax_rl.fitness"},
     {"evojax_rl.ga"},
     {"evojax_rl.lanes", "evojax_rl.episode_queue", "evojax_rl.rollout", "evojax_rl.evaluation"},
