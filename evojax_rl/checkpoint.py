@@ -32,6 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from evojax_rl import hosts
+from evojax_rl.sharding import to_host
 from evojax_rl.trainer import Snapshot
 
 FORMAT = "evojax-rl checkpoint 1"
@@ -52,11 +54,16 @@ def _is_key(x) -> bool:
     return jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
 
 
+def _host(x) -> np.ndarray:
+    return to_host(x) if isinstance(x, jax.Array) else np.asarray(x)
+
+
 def save(run: Path, snapshot: Snapshot, description: dict[str, Any]) -> Path:
     """Writes `snapshot` and `description` (JSON-able) to `run/checkpoint.npz`.
 
     The file is written under a temporary name, flushed to disk and renamed over the previous checkpoint, so a
-    process killed at any moment leaves either the previous checkpoint or the new one, never a torn file.
+    process killed at any moment leaves either the previous checkpoint or the new one, never a torn file. In a
+    run of several processes every process must call it (the state's shards are gathered); process 0 writes.
     """
     run = Path(run)
     state = snapshot.state
@@ -66,8 +73,10 @@ def save(run: Path, snapshot: Snapshot, description: dict[str, Any]) -> Path:
         if _is_key(value):
             key_impl = str(jax.random.key_impl(value))
             value = jax.random.key_data(value)
-        entries[f"state/{field}"] = np.asarray(value)
-    entries["evaluated"] = np.asarray(snapshot.evaluated)
+        entries[f"state/{field}"] = _host(value)
+    entries["evaluated"] = _host(snapshot.evaluated)
+    if not hosts.is_writer():
+        return run / NAME
     meta = {"format": FORMAT, "run": description, "history": snapshot.history, "run_s": snapshot.run_s,
             "stop_reason": snapshot.stop_reason, "key_impl": key_impl}
     entries["meta"] = np.asarray(json.dumps(meta))
@@ -150,8 +159,9 @@ class Saver:
     """A `snapshot_fn` for `trainer.evolve` that checkpoints `run` when due.
 
     Due: at the first snapshot of a new run, every `every` generations (None: once `seconds` of work have passed
-    since the last checkpoint), and when the run stops (its final state). `every=0` never checkpoints. A resumed
-    run passes `saved_at`, the run seconds of the checkpoint it resumed from.
+    since the last checkpoint, by process 0's clock in a run of several processes), and when the run stops (its
+    final state). `every=0` never checkpoints. A resumed run passes `saved_at`, the run seconds of the checkpoint
+    it resumed from.
     """
 
     def __init__(self, run: Path, description: dict[str, Any], every: int | None = None, seconds: float = 60.0,
@@ -163,7 +173,7 @@ class Saver:
         if self.every == 0:
             return
         if self.every is None:
-            due = self._saved_at is None or snapshot.run_s - self._saved_at >= self.seconds
+            due = hosts.agree(self._saved_at is None or snapshot.run_s - self._saved_at >= self.seconds)
         else:
             due = self._saved_at is None or len(snapshot.history) % self.every == 0
         if due or snapshot.stop_reason is not None:

@@ -76,6 +76,11 @@ def _parser() -> argparse.ArgumentParser:
         "start and at the end"))
     run.add_argument("--tensorboard", nargs="?", const="", metavar="DIR", help=(
         "also log each generation for TensorBoard, to DIR (default RUN_DIR/tensorboard; needs the tensorboard extra)"))
+    run.add_argument("--coordinator", metavar="HOST:PORT", help=(
+        "join a run of several processes (one per host, the same command on each), coordinated by process 0 "
+        "listening at HOST:PORT (default: $JAX_COORDINATOR_ADDRESS); only process 0 writes the run folder"))
+    run.add_argument("--num-processes", type=int, metavar="N", help="processes of that run")
+    run.add_argument("--process-id", type=int, metavar="I", help="this process's number, 0 to N-1")
     run.add_argument("--devices", type=int, metavar="N", help=(
         "shard the population over the first N devices (default: all local devices, on a CPU one per core; N "
         "must divide the population, and the default uses the most devices that do)"))
@@ -223,9 +228,17 @@ def _mesh(devices, pop: int):
 
 
 def cmd_run(args) -> int:
+    from evojax_rl import hosts
+
+    try:
+        hosts.initialize(args.coordinator, args.num_processes, args.process_id)  # before anything uses jax
+    except ValueError as err:  # "num_processes: ..." -> "--num-processes: ...", the flag's name
+        field, _, rest = str(err).partition(":")
+        raise UsageError(f"--{field.replace('_', '-')}:{rest}") from None
     import envs
     from evojax_rl import checkpoint, compile_cache, ga, run_dir, settings, trainer
 
+    writer = hosts.is_writer()  # process 0 of a run of several processes writes the run folder; the others none
     try:
         env_id, resolved, out = (_resumed_run if args.resume else _new_run)(args)
         env = envs.make(env_id)
@@ -243,25 +256,27 @@ def cmd_run(args) -> int:
 
             template = jax.eval_shape(lambda key: ga.init(key, config, params), jax.random.key(0))
             snapshot, _ = checkpoint.load(out, template)
-        else:
+        elif writer:
             out = run_dir.prepare(out, args.force)
     except ValueError as err:
         raise UsageError(str(err)) from None
 
     wall = time.perf_counter()
     cache_dir = compile_cache.enable(args.compile_cache)
-    if not args.quiet:
+    quiet = args.quiet or not writer
+    if not quiet:
         resuming = f"resuming {out} at generation {len(snapshot.history)}; " if snapshot else ""
         print(f"evojax-rl: {resuming}compiling the generation and champion-evaluation programs "
               f"(compile cache: {cache_dir or 'off'})", file=sys.stderr, flush=True)
-    checkpoint.discard_partial(out)
-    if snapshot is None:
-        run_dir.write_config(out, env_id, resolved)
     done = len(snapshot.history) if snapshot else 0
-    log = run_dir.LogWriter(out, snapshot.history if snapshot else ())
-    bar, progress = _progress(termination.generations, done, args.quiet)
-    loggers = [log]
-    if args.tensorboard is not None:
+    loggers = []
+    if writer:
+        checkpoint.discard_partial(out)
+        if snapshot is None:
+            run_dir.write_config(out, env_id, resolved)
+        loggers.append(run_dir.LogWriter(out, snapshot.history if snapshot else ()))
+    bar, progress = _progress(termination.generations, done, quiet)
+    if args.tensorboard is not None and writer:
         from evojax_rl.tensorboard_log import TensorBoardLog
 
         loggers.append(TensorBoardLog(Path(args.tensorboard) if args.tensorboard else out / "tensorboard", done))
@@ -282,6 +297,8 @@ def cmd_run(args) -> int:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - wall
+    if not writer:
+        return 0
     run_dir.write_champion(out, env_id, config.policy, result.champion)
     summary = {
         "env_id": env_id,

@@ -20,13 +20,13 @@ import numpy as np
 
 import envs
 from envs.core import Env
-from evojax_rl import compile_cache, ga, programs, schema
+from evojax_rl import compile_cache, ga, hosts, programs, schema
 from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.ga import GAConfig, GAParams, GAState
 from evojax_rl.operators import elites
 from evojax_rl.rollout import Shaping
 from evojax_rl.schema import setting
-from evojax_rl.sharding import default_mesh
+from evojax_rl.sharding import default_mesh, to_host
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
 
@@ -136,7 +136,8 @@ def evolve(
     generation of a new run and after each generation, with arrays still on the devices (a caller that saves only
     some of them pays no transfer for the others).
 
-    `mesh="auto"` shards the population over all local devices when there are several (see `default_mesh`);
+    `mesh="auto"` shards the population over all devices, those of every process of a multi-process run
+    (`evojax_rl.hosts`), when there are several (see `default_mesh`);
     pass None to stay on one device or a `jax.sharding.Mesh` with axis "pop". `layout` picks the compiled
     programs (`evojax_rl.programs`: "queued" or "fused"; default: queued when `evaluation.refill`).
     """
@@ -160,6 +161,7 @@ def evolve(
     with compile_cache.watch() as cache_use:
         run.compile()
     compile_s = time.perf_counter() - t0
+    hosts.wait_for_all("compiled")  # the processes' compilations end apart; their first collective waits 30 s
 
     history = [dict(m) for m in init_state.history]
     evaluated, stop_reason = init_state.evaluated, init_state.stop_reason
@@ -183,7 +185,8 @@ def evolve(
             score = best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
                                     termination.candidates)[1]
             stop_reason = "target" if score >= termination.target else None
-        if stop_reason is None and termination.time_budget and elapsed >= termination.time_budget:
+        # Process 0 decides, so that no process of a multi-process run stops a generation before the others.
+        if stop_reason is None and termination.time_budget and hosts.agree(elapsed >= termination.time_budget):
             stop_reason = "time_budget"
         if stop_reason is None and termination.stagnation and since_best >= termination.stagnation:
             stop_reason = "stagnation"
@@ -220,7 +223,7 @@ def best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
     """
     top = evaluated[elites(state.fitness, candidates)]
     # On the host: the compiled evaluator takes them wherever it was compiled for, whatever the state's sharding.
-    genomes = np.asarray(jnp.concatenate([top, state.best_genome[None]]))
+    genomes = to_host(jnp.concatenate([top, state.best_genome[None]]))
     key_pick, key_score = jax.random.split(key)
     best = int(np.argmax(np.asarray(evaluator(key_pick, genomes)).mean(axis=1)))
     returns = np.asarray(evaluator(key_score, genomes))[best]

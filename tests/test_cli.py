@@ -74,6 +74,11 @@ BAD = [
     (["run", "CartPole-v1", "--config", "/nonexistent.toml"], "--config"),
     (["eval", "/nonexistent-run"], "RUN_DIR"),
     (["run", "CartPole-v1", "--pop", "ten"], "--pop"),
+    (["run", "CartPole-v1", "--coordinator", "nohost"], "--coordinator: 'nohost' is not allowed"),
+    (["run", "CartPole-v1", "--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"],
+     "--process-id: 2 is not allowed; allowed: 0 to 1"),
+    (["run", "--resume", "/nonexistent-run"], "--resume"),
+    (["run", "CartPole-v1", "--checkpoint-every", "-1"], "--checkpoint-every"),
 ]
 
 
