@@ -8,7 +8,12 @@ evaluated is then played sequentially. Where a population is too large to play w
 (`--sample`, the first ones) is played and its time scaled to the population (printed as "sampled").
 
     python benchmarks/bench_sequential_ga.py [--envs CartPole-v1 LunarLander-v3] [--pops 50 1000 10000]
-                                             [--generations 4] [--sample 100] [--seed 0]
+                                             [--generations 4] [--skip 1] [--sample 100] [--seed 0]
+                                             [--set KEY=VALUE ...]
+
+Generations `--skip` to `--generations - 1` are timed (generation 0's time includes the first dispatch); a later
+window times populations further into a run, whose episodes are longer. `--set` overrides the tuned settings for
+both sides (e.g. a larger `eval.chunk` at a large population).
 """
 
 from __future__ import annotations
@@ -69,11 +74,12 @@ def sequential_generation(env, spec, population: np.ndarray, episodes: int, samp
     return evaluation + time.perf_counter() - start, steps, len(played)
 
 
-def measure(env_id: str, pop: int, generations: int, sample: int, seed: int) -> dict:
+def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, seed: int,
+            assignments: tuple[str, ...]) -> dict:
     env = envs.make(env_id)
-    resolved = settings.resolve(env_id, overrides={"pop": pop, "generations": generations, "seed": seed,
-                                                   "termination.target": None, "eval.episodes": 1,
-                                                   "eval.candidates": 1})
+    resolved = settings.resolve(env_id, assignments=assignments, overrides={
+        "pop": pop, "generations": generations, "seed": seed, "termination.target": None, "eval.episodes": 1,
+        "eval.candidates": 1})
     config, params, evaluation, termination = settings.build(resolved, env)
     stamps, evaluated = [], []
 
@@ -87,7 +93,7 @@ def measure(env_id: str, pop: int, generations: int, sample: int, seed: int) -> 
     gym = gymnasium.make(env_id)
     rng = np.random.default_rng(seed)
     rows = []
-    for g in range(1, generations):  # generation 0's time includes the first dispatch; start at 1
+    for g in range(skip, generations):
         seconds, steps, played = sequential_generation(gym, config.policy, np.asarray(evaluated[g]),
                                                        evaluation.episodes,
                                                        min(sample, pop), rng, config, params)
@@ -104,17 +110,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", nargs="+", default=["CartPole-v1", "MountainCar-v0", "LunarLander-v3"])
     parser.add_argument("--pops", nargs="+", type=int, default=[50, 1000, 10000])
-    parser.add_argument("--generations", type=int, default=4, help="generations timed: all but the first")
+    parser.add_argument("--generations", type=int, default=4, help="generations run")
+    parser.add_argument("--skip", type=int, default=1, help="generations run before the timed ones (>= 1)")
     parser.add_argument("--sample", type=int, default=100, help="agents played sequentially at most")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments")
     args = parser.parse_args()
+    if not 1 <= args.skip < args.generations:
+        parser.error(f"--skip: {args.skip} is out of range; allowed: 1 to --generations - 1")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, "
-          f"{len(jax.devices())} XLA devices; median over generations 1-{args.generations - 1}")
+          f"{len(jax.devices())} XLA devices; median over generations {args.skip}-{args.generations - 1}; "
+          f"settings: tuned{''.join(' ' + a for a in args.assignments)}")
     print("| env | pop | episodes/agent | vectorised s/gen | sequential s/gen | ratio | env steps/gen | compile s |")
     print("|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
         for pop in args.pops:
-            r = measure(env_id, pop, args.generations, args.sample, args.seed)
+            r = measure(env_id, pop, args.generations, args.skip, args.sample, args.seed, tuple(args.assignments))
             sampled = " (sampled)" if r["sampled"] else ""
             print(f"| {env_id} | {pop} | {r['episodes']} | {r['ours_s']:.3f} | {r['sequential_s']:.2f}{sampled} | "
                   f"{r['ratio']:.0f}x | {r['ours_steps']:,.0f} | {r['compile_s']:.1f} |", flush=True)

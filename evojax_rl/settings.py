@@ -140,15 +140,19 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     return key, coerce(key, value)
 
 
-def read_toml(path: Path, what: str) -> dict[str, Any]:
-    """A settings file as checked dotted keys; ValueError on a missing, malformed or unknown-key file."""
+def load_toml(path: Path, what: str) -> dict[str, Any]:
+    """A TOML file's table; ValueError naming `what` (the flag that gave it) for a missing or malformed file."""
     try:
-        table = tomllib.loads(Path(path).read_text())
+        return tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
         raise ValueError(f"{what}: {str(path)!r} does not exist") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{what}: {str(path)!r} is not valid TOML ({err})") from None
-    return {key: coerce(key, value) for key, value in flatten(table).items()}
+
+
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """A settings file as checked dotted keys; ValueError on a missing, malformed or unknown-key file."""
+    return {key: coerce(key, value) for key, value in flatten(load_toml(path, what)).items()}
 
 
 def presets() -> dict[str, str]:

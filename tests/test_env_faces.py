@@ -28,6 +28,7 @@ def _rollout(vec, seed, steps):
     return [np.stack(column) for column in zip(*rows)]
 
 
+@pytest.mark.slow  # LunarLander's step compiles for ~30 s; CartPole covers the face in the CI suite
 def test_lunar_lander_through_gymnasium_vector_api():
     vec = envs.to_gymnasium("LunarLander-v3", 8)
     assert isinstance(vec, gymnasium.vector.VectorEnv) and vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP

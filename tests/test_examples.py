@@ -50,6 +50,7 @@ def test_custom_env_is_learned():
     assert _load("custom_env").main(pop=256, generations=10) > -60.0  # random agents score in the thousands
 
 
+@pytest.mark.slow  # compiling Brax's pendulum twice (generation, champion check) takes ~30 s
 def test_brax_task_learns():
     pytest.importorskip("brax", reason="the brax extra is not installed")
     # Random agents topple the pendulum in about 10 steps.

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -27,11 +26,6 @@ from evojax_rl import schema, settings
 from evojax_rl.evaluation import EvalConfig
 from evojax_rl.ga import GAConfig, GAParams
 from evojax_rl.policy import PolicySpec
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 # The keys a sweep may vary: the fields of the objects the run's program is built from, and how observations are
 # scaled. The seed is `--seeds`'; the stopping rules and the champion's evaluation (`termination.*`,
@@ -197,12 +191,7 @@ def parse_sample(text: str) -> tuple[str, Draw]:
 def read_file(path: Path) -> dict[str, Any]:
     """A sweep file: `[grid]` (key = [values]), `[sample]` (key = "log:LOW:HIGH" ...), `seeds`, `samples`; keys
     dotted or as tables. Returns `{"grid": {key: values}, "sample": {key: Draw}, "seeds": n?, "samples": n?}`."""
-    try:
-        table = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ValueError(f"--file: {str(path)!r} does not exist") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"--file: {str(path)!r} is not valid TOML ({err})") from None
+    table = settings.load_toml(path, "--file")
     for name in table:
         if name not in FILE_KEYS:
             raise ValueError(f"--file: {name!r} is not allowed; allowed: {', '.join(FILE_KEYS)}")
