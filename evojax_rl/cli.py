@@ -345,6 +345,12 @@ def cmd_eval(args) -> int:
         import envs
 
         env = envs.make(env_id)
+        if args.gym:
+            import gymnasium
+
+            if env_id not in gymnasium.registry:
+                raise ValueError(f"--gym: {env_id!r} has no Gymnasium env to score it in; allowed for: "
+                                 f"{', '.join(envs.registered())}")
     except ValueError as err:
         raise UsageError(str(err)) from None
     import jax

@@ -83,6 +83,18 @@ def test_bad_brax_ids_are_one_line(capsys):
         assert len(err.splitlines()) == 1 and err.startswith("evojax-rl: error: env_id:") and allowed in err
 
 
+def test_a_brax_champion_is_not_sent_to_gymnasium(tmp_path, capsys):
+    from evojax_rl import run_dir
+    from evojax_rl.policy import PolicySpec
+
+    spec = PolicySpec(obs_size=4, hidden=(), action_size=1, discrete=False)
+    run_dir.write_champion(tmp_path, "brax:inverted_pendulum", spec, np.zeros(spec.num_params, np.float32))
+    assert main(["eval", str(tmp_path), "--gym"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("evojax-rl: error: --gym: 'brax:inverted_pendulum' has no Gymnasium env") and \
+        len(err.splitlines()) == 1
+
+
 def test_a_brax_task_without_brax_installed_names_the_extra(tmp_path):
     """Brax hidden from the interpreter, as it is without the extra."""
     code = ("import sys; sys.modules['brax'] = None\n"
