@@ -52,11 +52,13 @@ def _brax_envs():
 
 @chex.dataclass(frozen=True)
 class Params:
+    """The task's parameters: its time limit."""
     max_steps: int = EPISODE_LENGTH  # the time limit (steps)
 
 
 @chex.dataclass(frozen=True)
 class State:
+    """A Brax task's state: Brax's own and the steps taken."""
     brax: Any  # the Brax env's State
     t: jax.Array  # int32, steps taken
 

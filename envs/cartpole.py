@@ -34,6 +34,7 @@ class Params:
 
 @chex.dataclass(frozen=True)
 class State:
+    """The cart's and pole's state and the steps taken."""
     x: jax.Array
     x_dot: jax.Array
     theta: jax.Array
@@ -80,6 +81,7 @@ def step(key: jax.Array, state: State, action: jax.Array, params: Params = Param
 
 
 def make() -> Env:
+    """The CartPole-v1 `Env`."""
     return Env(
         env_id="CartPole-v1",
         reset=reset,

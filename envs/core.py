@@ -60,6 +60,7 @@ class Env:
 
     @property
     def discrete(self) -> bool:
+        """Whether actions are discrete (`Discrete`) rather than a `Box`."""
         return isinstance(self.action_space, Discrete)
 
     @property

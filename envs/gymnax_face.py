@@ -41,6 +41,7 @@ class Discrete:
     dtype: Any = jnp.int32
 
     def sample(self, key: jax.Array) -> jax.Array:
+        """A uniformly drawn action, int32."""
         return jax.random.randint(key, self.shape, 0, self.n, self.dtype)
 
     def contains(self, x: jax.Array) -> jax.Array:
@@ -103,10 +104,12 @@ class GymnaxEnv:
 
     @property
     def default_params(self) -> Any:
+        """The task's default `Params`."""
         return self.env.default_params
 
     @property
     def name(self) -> str:
+        """The task's id."""
         return self.env.env_id
 
     @property
@@ -115,9 +118,11 @@ class GymnaxEnv:
         return self.env.action_space.n if self.env.discrete else self.env.action_space.dim
 
     def reset(self, key: jax.Array, params: Optional[Any] = None):
+        """`(obs, state)` of a new episode."""
         return _reset(self.env, key, self.default_params if params is None else params)
 
     def step(self, key: jax.Array, state: Any, action: jax.Array, params: Optional[Any] = None):
+        """`(obs, state, reward, done, info)`, a finished episode replaced by a new one (gymnax's auto-reset)."""
         return _step(self.env, key, state, action, self.default_params if params is None else params)
 
     def observation_space(self, params: Optional[Any] = None) -> Box:
@@ -126,5 +131,6 @@ class GymnaxEnv:
         return Box(np.array(low, np.float32), np.array(high, np.float32), (self.env.obs_size,))
 
     def action_space(self, params: Optional[Any] = None) -> Union[Discrete, Box]:
+        """The action space."""
         space = self.env.action_space
         return Discrete(space.n) if self.env.discrete else Box(space.low, space.high, (space.dim,))

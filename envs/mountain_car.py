@@ -32,6 +32,7 @@ class Params:
 
 @chex.dataclass(frozen=True)
 class State:
+    """The car's position and velocity and the steps taken."""
     position: jax.Array
     velocity: jax.Array
     time: jax.Array  # int32, steps taken in this episode
@@ -43,6 +44,7 @@ def observe(state: State) -> jax.Array:
 
 
 def reset(key: jax.Array, params: Params = Params()) -> tuple[jax.Array, State]:
+    """`(obs, state)` of a new episode: position in U(-0.6, -0.4), at rest."""
     position = jax.random.uniform(key, (), jnp.float32, params.reset_low, params.reset_high)
     state = State(position=position, velocity=jnp.float32(0.0), time=jnp.int32(0))
     return observe(state), state
@@ -63,6 +65,7 @@ def step(key: jax.Array, state: State, action: jax.Array, params: Params = Param
 
 
 def make() -> Env:
+    """The MountainCar-v0 `Env`."""
     return Env(
         env_id="MountainCar-v0",
         reset=reset,

@@ -1,3 +1,4 @@
+"""`python -m evojax_rl`: the `evojax-rl` command line."""
 import sys
 
 from evojax_rl.cli import main

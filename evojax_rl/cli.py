@@ -228,6 +228,7 @@ def _mesh(devices, pop: int):
 
 
 def cmd_run(args) -> int:
+    """`evojax-rl run`: evolves a policy (or resumes a run) and writes its run folder."""
     from evojax_rl import hosts
 
     try:
@@ -329,6 +330,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_eval(args) -> int:
+    """`evojax-rl eval`: scores a run's champion in the JAX env, optionally in Gymnasium and on video."""
     from evojax_rl import run_dir
 
     args.gym = args.gym or args.video is not None  # the video is Gymnasium's rendering, so it is scored there too
@@ -394,6 +396,7 @@ def cmd_eval(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    """`evojax-rl plot`: draws a run's log to a PNG."""
     from evojax_rl import plots
 
     try:
@@ -405,6 +408,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_experiment(args) -> int:
+    """`evojax-rl experiment`: reruns one of the paper's studies (or lists them)."""
     from evojax_rl import settings
     from evojax_rl.experiments import STUDIES
 
@@ -445,6 +449,7 @@ def cmd_experiment(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """`evojax-rl sweep`: runs a grid or random sample of settings x seeds as batched programs."""
     from evojax_rl import sweep
 
     try:
@@ -463,6 +468,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_envs(args) -> int:
+    """`evojax-rl envs`: lists the tasks."""
     import envs
     from envs import brax_bridge
 
@@ -483,6 +489,7 @@ def cmd_envs(args) -> int:
 
 
 def cmd_presets(args) -> int:
+    """`evojax-rl presets`: lists the presets."""
     from evojax_rl import settings
 
     for name, description in settings.presets().items():
@@ -491,6 +498,7 @@ def cmd_presets(args) -> int:
 
 
 def cmd_settings(args) -> int:
+    """`evojax-rl settings`: prints every setting as a Markdown table."""
     from evojax_rl import settings
 
     print(settings.markdown_table())
@@ -498,6 +506,7 @@ def cmd_settings(args) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Runs the command line on `argv` (default `sys.argv[1:]`); returns the exit status (2: bad input)."""
     commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "sweep": cmd_sweep,
                 "envs": cmd_envs, "presets": cmd_presets, "settings": cmd_settings}
     _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)

@@ -60,18 +60,22 @@ class PolicySpec:
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
+        """Widths of every layer, input to output: `(obs_size, *hidden, action_size)`."""
         return (self.obs_size, *self.hidden, self.action_size)
 
     @property
     def num_params(self) -> int:
+        """Genes of a genome: every layer's weights and biases."""
         sizes = self.layer_sizes
         return sum(fan_in * fan_out + fan_out for fan_in, fan_out in zip(sizes[:-1], sizes[1:]))
 
     def to_dict(self) -> dict:
+        """The spec as JSON-able values (saved in `champion.npz`)."""
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "PolicySpec":
+        """The spec `to_dict` wrote."""
         tuples = {k: tuple(d[k]) for k in ("hidden", "obs_low", "obs_high") if d.get(k) is not None}
         return cls(**{**d, **tuples})
 

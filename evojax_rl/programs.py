@@ -65,9 +65,11 @@ class Fused:
         self._lowered = (step.lower(state, params), jax.jit(run_returns).lower(jax.random.key(0), shape))
 
     def compile(self) -> None:
+        """Compiles both programs, side by side."""
         self._step, self._returns = compile_concurrently(*self._lowered)
 
     def step(self, state: GAState, params: GAParams) -> tuple[GAState, dict]:
+        """One generation: `(next state, metrics)`."""
         return self._step(state, params)
 
     def returns(self, key: jax.Array, genomes: np.ndarray) -> np.ndarray:
@@ -152,9 +154,11 @@ class Queued:
         return calls, table
 
     def compile(self) -> None:
+        """Compiles the four programs, side by side."""
         self._prepare, self._evaluate, self._tell, self._inputs = compile_concurrently(*self._lowered)
 
     def step(self, state: GAState, params: GAParams) -> tuple[GAState, dict]:
+        """One generation (queue, evaluation, tell): `(next state, metrics)`."""
         state, queue, step_cap = self._prepare(state)
         sums, computed = self._evaluate(queue, state.population, step_cap)
         return self._tell(state, sums, computed, params)

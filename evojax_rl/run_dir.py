@@ -46,6 +46,7 @@ def prepare(path: Path, force: bool) -> Path:
 
 
 def write_config(path: Path, env_id: str, settings: dict[str, Any]) -> None:
+    """Writes `config.toml`: the resolved settings, to feed back with `--config`."""
     (path / "config.toml").write_text(f"# evojax-rl run {env_id}\n" + tomli_w.dumps(nest(settings)))
 
 
@@ -69,15 +70,18 @@ class LogWriter:
         self._file.flush()
 
     def close(self) -> None:
+        """Closes the CSV file."""
         self._file.close()
 
 
 def write_champion(path: Path, env_id: str, spec: PolicySpec, genome: np.ndarray) -> None:
+    """Writes `champion.npz`: the genome, its policy description and the env id."""
     np.savez(path / "champion.npz", genome=np.asarray(genome, np.float32), policy=json.dumps(spec.to_dict()),
              env_id=env_id)
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    """Writes `summary.json`."""
     (path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 

@@ -78,6 +78,7 @@ def markdown_table() -> str:
 
 
 def defaults() -> dict[str, Any]:
+    """Every setting's built-in default, by key."""
     return {key: default for key, (default, _, _) in FIELDS.items()}
 
 

@@ -37,4 +37,5 @@ class TensorBoardLog:
         self._writer.flush()
 
     def close(self) -> None:
+        """Flushes and closes the event file."""
         self._writer.close()

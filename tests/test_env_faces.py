@@ -221,3 +221,30 @@ def test_lunar_lander_through_gymnax_face_traces_under_jit_vmap_scan():
     assert continuous.shape == (2,) and (continuous.low, continuous.high) == (-1.0, 1.0)
     sample = continuous.sample(jax.random.key(0))
     assert sample.dtype == jnp.float32 and bool(continuous.contains(sample))
+
+
+@pytest.mark.slow  # compiles LunarLander's step (~30 s)
+def test_lunar_lander_through_gymnax_face_runs_under_jit_vmap_scan():
+    """A gymnax-style loop actually run on LunarLander-v3: random actions, episodes end and restart."""
+    env = envs.to_gymnax("LunarLander-v3")
+    params, n, steps = env.default_params, 8, 400
+    _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(0), n), params)
+
+    @jax.jit
+    def run(state, key):
+        def body(state, key):
+            act_key, step_key = jax.random.split(key)
+            action = jax.vmap(env.action_space(params).sample)(jax.random.split(act_key, n))
+            obs, state, reward, done, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                jax.random.split(step_key, n), state, action, params)
+            return state, (obs, reward, done, info["discount"])
+
+        return jax.lax.scan(body, state, jax.random.split(key, steps))[1]
+
+    obs, reward, done, discount = (np.asarray(x) for x in run(state, jax.random.key(1)))
+    assert obs.shape == (steps, n, 8) and np.isfinite(obs).all()
+    # Random landers crash within a few hundred steps (Gymnasium's average is about 90): every env restarts.
+    assert done.sum() > n and done.any(axis=0).all()
+    np.testing.assert_array_equal(discount, 1.0 - done)
+    episodes_return = reward.sum() / done.sum()
+    assert -400 < episodes_return < 0  # a random policy's return in Gymnasium is about -180

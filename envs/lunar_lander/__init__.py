@@ -44,12 +44,14 @@ OBS_SPACE_HIGH = (2.5, 2.5, 10.0, 10.0, 2 * math.pi, 10.0, 1.0, 1.0)
 
 
 def make_discrete() -> Env:
+    """The LunarLander-v3 `Env` (four discrete actions)."""
     return Env(env_id="LunarLander-v3", reset=reset, step=step_discrete, default_params=Params(), obs_size=8,
                action_space=Discrete(4), time_limit=1000, reward_threshold=200.0, obs_low=OBS_LOW, obs_high=OBS_HIGH,
                obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH)
 
 
 def make_continuous() -> Env:
+    """The LunarLanderContinuous-v3 `Env` (two throttles)."""
     return Env(env_id="LunarLanderContinuous-v3", reset=reset, step=step_continuous, default_params=Params(),
                obs_size=8, action_space=Box(2, -1.0, 1.0), time_limit=1000, reward_threshold=200.0,
                obs_low=OBS_LOW, obs_high=OBS_HIGH, obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH)

@@ -42,6 +42,7 @@ class Shape:
 
     @property
     def count(self) -> int:
+        """Vertices of the polygon."""
         return len(self.vertices)
 
 

@@ -37,6 +37,7 @@ class Contacts:
 
 
 def empty_contacts() -> Contacts:
+    """Contact slots with no contact in any of them."""
     i = jnp.full((6,), -1, jnp.int32)
     z = jnp.zeros((6,), jnp.float32)
     return Contacts(edge=i, count=jnp.zeros((6,), jnp.int32), id1=i, id2=i, n1=z, n2=z, t1=z, t2=z)

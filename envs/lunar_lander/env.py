@@ -92,6 +92,8 @@ def observe(state: State) -> jax.Array:
 
 
 def shaping(obs: jax.Array) -> jax.Array:
+    """Gymnasium's shaping potential of an observation (distance, speed, tilt, legs touching): a step's reward is
+    its change, minus the engines' fuel cost, plus the terminal +-100."""
     return (-100.0 * jnp.sqrt(obs[0] ** 2 + obs[1] ** 2) - 100.0 * jnp.sqrt(obs[2] ** 2 + obs[3] ** 2)
             - 100.0 * jnp.abs(obs[4]) + 10.0 * obs[6] + 10.0 * obs[7])
 

@@ -12,6 +12,7 @@ from evojax_rl.experiments.studies import Study
 
 
 def write_csv(path: Path, result: dict) -> None:
+    """Writes a study's per-variant, per-seed, per-generation metrics as CSV (`read_csv` reads it back)."""
     series = result["series"]
     scalar = [k for k, v in series.items() if v.ndim == 3]
     vector = [k for k, v in series.items() if v.ndim == 4]
@@ -122,6 +123,7 @@ def summary_table(study: Study, result: dict) -> tuple[list[str], list[tuple[str
 
 
 def write_summary(path: Path, study: Study, result: dict, seeds: int) -> None:
+    """Writes a study's markdown summary: final values per variant (mean ± std over seeds) beside the paper's claim."""
     panels, rows = summary_table(study, result)
     lines = [
         f"# {study.figure}: {study.name} ({result['env_id']})",

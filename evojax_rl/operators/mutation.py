@@ -26,12 +26,14 @@ Mutator = Callable[[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array], jax.
 
 
 def gaussian(key, genomes, rate, sigma, init_scale):
+    """Adds N(0, sigma) to each gene with probability `rate`."""
     k_pick, k_noise = jax.random.split(key)
     picked = jax.random.bernoulli(k_pick, rate, genomes.shape)
     return genomes + jnp.where(picked, sigma * jax.random.normal(k_noise, genomes.shape), 0.0)
 
 
 def random_reset(key, genomes, rate, sigma, init_scale):
+    """Redraws each gene with probability `rate` from U(-init_scale, init_scale)."""
     k_pick, k_value = jax.random.split(key)
     picked = jax.random.bernoulli(k_pick, rate, genomes.shape)
     fresh = jax.random.uniform(k_value, genomes.shape, jnp.float32, -1.0, 1.0) * init_scale
@@ -39,6 +41,8 @@ def random_reset(key, genomes, rate, sigma, init_scale):
 
 
 def swap(key, genomes, rate, sigma, init_scale):
+    """Picks each gene with probability `rate`; a genome's picked genes exchange values along a random cycle (two
+    picked: a swap)."""
     n, dim = genomes.shape
     k_pick, k_order = jax.random.split(key)
     picked = jax.random.bernoulli(k_pick, rate, genomes.shape)
@@ -60,6 +64,7 @@ def _block(key, n, dim, rate):
 
 
 def scramble(key, genomes, rate, sigma, init_scale):
+    """Shuffles a random segment of round(rate * D) genes in every genome."""
     n, dim = genomes.shape
     k_block, k_order = jax.random.split(key)
     start, length = _block(k_block, n, dim, rate)
@@ -74,6 +79,7 @@ def scramble(key, genomes, rate, sigma, init_scale):
 
 
 def inversion(key, genomes, rate, sigma, init_scale):
+    """Reverses a random segment of round(rate * D) genes in every genome."""
     n, dim = genomes.shape
     start, length = _block(key, n, dim, rate)
     idx = jnp.arange(dim)[None, :]

@@ -63,6 +63,7 @@ class Draw:
         return [int(x) for x in np.rint(numbers)] if integer else [float(x) for x in numbers]
 
     def to_json(self) -> dict:
+        """The draw as JSON-able values (stored in `sweep.json`)."""
         return {"kind": self.kind, "values": list(self.values)}
 
 
@@ -95,6 +96,7 @@ class Plan:
 
     @property
     def seed_values(self) -> list[int]:
+        """The seeds every setting runs with."""
         return [self.base["seed"] + i for i in range(self.seeds)]
 
     def settings(self, point: int) -> dict[str, Any]:
@@ -102,6 +104,7 @@ class Plan:
         return {**self.base, **self.points[point]}
 
     def to_json(self) -> dict:
+        """The plan as JSON-able values (stored in `sweep.json`, compared on `--resume`)."""
         return {"env_id": self.env_id, "grid": self.grid, "sample": {k: d.to_json() for k, d in self.sample.items()},
                 "samples": self.samples, "seeds": self.seeds, "base": self.base, "points": self.points}
 

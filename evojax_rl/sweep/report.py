@@ -28,6 +28,7 @@ def show(value: Any) -> str:
 
 
 def label(point: dict[str, Any]) -> str:
+    """A setting's short label for tables and plots: its swept values."""
     return ", ".join(f"{key}={show(value)}" for key, value in point.items())
 
 
