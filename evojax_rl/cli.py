@@ -41,6 +41,27 @@ def _add_cache_flag(parser: argparse.ArgumentParser) -> None:
         "$JAX_COMPILATION_CACHE_DIR, else $XDG_CACHE_HOME/evojax-rl/jax)"))
 
 
+def _add_host_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--coordinator", metavar="HOST:PORT", help=(
+        "join a run of several processes (one per host, the same command on each), coordinated by process 0 "
+        "listening at HOST:PORT (default: $JAX_COORDINATOR_ADDRESS); only process 0 writes"))
+    parser.add_argument("--num-processes", type=int, metavar="N", help="processes of that run")
+    parser.add_argument("--process-id", type=int, metavar="I", help="this process's number, 0 to N-1")
+
+
+def _join_hosts(args) -> bool:
+    """Joins the processes named by the host flags (before anything uses jax); returns whether this process
+    writes (process 0, or the only one)."""
+    from evojax_rl import hosts
+
+    try:
+        hosts.initialize(args.coordinator, args.num_processes, args.process_id)
+    except ValueError as err:  # "num_processes: ..." -> "--num-processes: ...", the flag's name
+        field, _, rest = str(err).partition(":")
+        raise UsageError(f"--{field.replace('_', '-')}:{rest}") from None
+    return hosts.is_writer()
+
+
 def _presets_epilog() -> str:
     from evojax_rl.settings import presets
 
@@ -76,11 +97,7 @@ def _parser() -> argparse.ArgumentParser:
         "start and at the end"))
     run.add_argument("--tensorboard", nargs="?", const="", metavar="DIR", help=(
         "also log each generation for TensorBoard, to DIR (default RUN_DIR/tensorboard; needs the tensorboard extra)"))
-    run.add_argument("--coordinator", metavar="HOST:PORT", help=(
-        "join a run of several processes (one per host, the same command on each), coordinated by process 0 "
-        "listening at HOST:PORT (default: $JAX_COORDINATOR_ADDRESS); only process 0 writes the run folder"))
-    run.add_argument("--num-processes", type=int, metavar="N", help="processes of that run")
-    run.add_argument("--process-id", type=int, metavar="I", help="this process's number, 0 to N-1")
+    _add_host_flags(run)
     run.add_argument("--devices", type=int, metavar="N", help=(
         "shard the population over the first N devices (default: all local devices, on a CPU one per core; N "
         "must divide the population, and the default uses the most devices that do)"))
@@ -109,6 +126,7 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--env", metavar="ENV_ID", help="run the study on another env than the paper's")
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
                     help="override a setting for every variant (repeatable)")
+    _add_host_flags(ex)
     _add_cache_flag(ex)
 
     sw = sub.add_parser("sweep", help="run a grid or random sample of settings x seeds, batched", description=(
@@ -132,6 +150,7 @@ def _parser() -> argparse.ArgumentParser:
         "finish the sweep in --out DIR: skip its finished groups, run the rest (flags given must match it)"))
     sw.add_argument("--top", type=int, default=10, metavar="K", help="settings in the printed table (default 10)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_host_flags(sw)
     _add_cache_flag(sw)
 
     sub.add_parser("envs", help="list the environments")
@@ -229,17 +248,10 @@ def _mesh(devices, pop: int):
 
 def cmd_run(args) -> int:
     """`evojax-rl run`: evolves a policy (or resumes a run) and writes its run folder."""
-    from evojax_rl import hosts
-
-    try:
-        hosts.initialize(args.coordinator, args.num_processes, args.process_id)  # before anything uses jax
-    except ValueError as err:  # "num_processes: ..." -> "--num-processes: ...", the flag's name
-        field, _, rest = str(err).partition(":")
-        raise UsageError(f"--{field.replace('_', '-')}:{rest}") from None
+    writer = _join_hosts(args)  # process 0 of a run of several processes writes the run folder; the others none
     import envs
     from evojax_rl import checkpoint, compile_cache, ga, run_dir, settings, trainer
 
-    writer = hosts.is_writer()  # process 0 of a run of several processes writes the run folder; the others none
     try:
         env_id, resolved, out = (_resumed_run if args.resume else _new_run)(args)
         env = envs.make(env_id)
@@ -409,6 +421,7 @@ def cmd_plot(args) -> int:
 
 def cmd_experiment(args) -> int:
     """`evojax-rl experiment`: reruns one of the paper's studies (or lists them)."""
+    writer = _join_hosts(args)  # a study's runs spread over every process's devices; process 0 writes
     from evojax_rl import settings
     from evojax_rl.experiments import STUDIES
 
@@ -434,10 +447,13 @@ def cmd_experiment(args) -> int:
     from evojax_rl.experiments import report, runner
 
     compile_cache.enable(args.compile_cache)
-    args.out.mkdir(parents=True, exist_ok=True)
+    if writer:
+        args.out.mkdir(parents=True, exist_ok=True)
     for name in names:
         study = STUDIES[name]
         result = runner.run_study(study, args.seeds, args.env, overrides)
+        if not writer:
+            continue
         report.write_csv(args.out / f"{name}.csv", result)
         report.write_plot(args.out / f"{name}.png", study, result)
         report.write_summary(args.out / f"{name}.md", study, result, args.seeds)
@@ -450,6 +466,7 @@ def cmd_experiment(args) -> int:
 
 def cmd_sweep(args) -> int:
     """`evojax-rl sweep`: runs a grid or random sample of settings x seeds as batched programs."""
+    writer = _join_hosts(args)  # a sweep's runs spread over every process's devices; process 0 writes
     from evojax_rl import sweep
 
     try:
@@ -457,13 +474,15 @@ def cmd_sweep(args) -> int:
             raise ValueError(f"--top: {args.top} is out of range; allowed: >= 1")
         job = sweep.prepare(args.env_id, grid=args.grid, sample=args.sample, samples=args.samples, seeds=args.seeds,
                             file=args.file, preset=args.preset, config=args.config, assignments=args.assignments,
-                            out=args.out, resume=args.resume)
+                            out=args.out, resume=args.resume, writer=writer)
     except ValueError as err:
         raise UsageError(str(err)) from None
     from evojax_rl import compile_cache
 
     compile_cache.enable(args.compile_cache)
-    print(sweep.execute(job, quiet=args.quiet, top=args.top).text)
+    outcome = sweep.execute(job, quiet=args.quiet or not writer, top=args.top, write=writer)
+    if writer:
+        print(outcome.text)
     return 0
 
 

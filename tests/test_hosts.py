@@ -169,6 +169,31 @@ def test_the_cli_runs_one_ga_on_two_processes_and_only_process_0_writes(tmp_path
     assert json.loads((two / "summary.json").read_text())["platform"]["processes"] == 2
 
 
+def test_a_sweep_spreads_its_runs_over_two_processes(tmp_path):
+    """`evojax-rl sweep --coordinator ...`: the batched runs split over both processes' devices give the rows of
+    one process with two devices; only process 0 writes."""
+    import csv
+
+    command = ["sweep", "CartPole-v1", "--grid", "mutation.rate=0.05,0.2", "--seeds", "3", "--set", "pop=32",
+               "--set", "generations=3", "--set", "policy.hidden=[4]", "--quiet"]
+    cli = ("-m", "evojax_rl")
+    coordinator = f"127.0.0.1:{_free_port()}"
+    procs = [_launch(*command, "--out", str(tmp_path / f"process{i}"), "--coordinator", coordinator,
+                     "--num-processes", "2", "--process-id", str(i), script=cli) for i in range(2)]
+    procs.append(_launch(*command, "--out", str(tmp_path / "one"), devices=2, script=cli))
+    _wait(procs)
+    assert not (tmp_path / "process1").exists()
+    timing = ("group_compile_s", "group_run_s", "run_s")
+
+    def rows(folder):
+        with open(folder / "runs.csv") as f:
+            return [{k: v for k, v in row.items() if k not in timing} for row in csv.DictReader(f)]
+
+    assert len(rows(tmp_path / "one")) == 6
+    assert rows(tmp_path / "process0") == rows(tmp_path / "one")
+    assert (tmp_path / "process0" / "curves.csv").read_text() == (tmp_path / "one" / "curves.csv").read_text()
+
+
 @pytest.mark.slow
 def test_a_process_late_by_more_than_gloos_30_s_still_joins():
     """Gloo gives a run's first collective 30 s to gather every process; `evolve` waits for them all first

@@ -14,14 +14,14 @@ from typing import Callable, Optional, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import PartitionSpec
+from jax.sharding import NamedSharding, PartitionSpec
 
 import envs
 from evojax_rl import ga, settings
 from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.experiments.studies import Study
 from evojax_rl.generation import generation_step
-from evojax_rl.sharding import POP_AXIS, default_mesh, pad_rows
+from evojax_rl.sharding import POP_AXIS, default_mesh, pad_rows, place, to_host
 
 
 def whole_run(config: ga.GAConfig, evaluation: EvalConfig, task: Task, generations: int):
@@ -44,9 +44,10 @@ def whole_run(config: ga.GAConfig, evaluation: EvalConfig, task: Task, generatio
 
 
 def run_batch(run, keys: jax.Array, params: ga.GAParams, on_compiled: Optional[Callable[[], None]] = None) -> dict:
-    """`jax.vmap(run)` over the batch of runs (`keys [n]`, `params` leaves `[n]`), the runs split over the local
-    devices: each device runs its share as its own vmapped program (`jax.shard_map`), so a study on a 2-core CPU
-    uses both cores. The batch is padded to a multiple of the device count by repeating its last run.
+    """`jax.vmap(run)` over the batch of runs (`keys [n]`, `params` leaves `[n]`), the runs split over the devices
+    (those of every process of a multi-process run, `evojax_rl.hosts`): each device runs its share as its own
+    vmapped program (`jax.shard_map`), so a study on a 2-core CPU uses both cores. The batch is padded to a multiple
+    of the device count by repeating its last run.
     `on_compiled()`, if given, is called once the program is compiled, before it runs (progress displays and
     compile timings)."""
     n = keys.shape[0]
@@ -58,10 +59,11 @@ def run_batch(run, keys: jax.Array, params: ga.GAParams, on_compiled: Optional[C
         # check_vma=False: the rollout's loops start from carries built of constants (replicated) that the loop
         # makes per-device; the runs are independent and no collective is used, so there is nothing to check.
         batched = jax.shard_map(batched, mesh=mesh, in_specs=(runs, runs), out_specs=runs, check_vma=False)
+        keys, params = place((keys, params), NamedSharding(mesh, runs))  # each device its runs, on any process
     program = jax.jit(batched).lower(keys, params).compile()
     if on_compiled is not None:
         on_compiled()
-    return jax.tree.map(lambda x: x[:n], jax.device_get(program(keys, params)))
+    return jax.tree.map(lambda x: to_host(x)[:n], program(keys, params))
 
 
 def group_variants(static: Sequence[tuple[ga.GAConfig, EvalConfig]]) -> dict[tuple[ga.GAConfig, EvalConfig],

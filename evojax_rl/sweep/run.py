@@ -187,11 +187,12 @@ def _finished(plan: Plan, groups, rows, curves) -> set[int]:
 def prepare(env_id: Optional[str], *, grid: Sequence[str] = (), sample: Sequence[str] = (),
             samples: Optional[int] = None, seeds: Optional[int] = None, file: Optional[Path] = None,
             preset: Optional[str] = None, config: Optional[Path] = None, assignments: Sequence[str] = (),
-            out: Optional[Path] = None, resume: bool = False) -> Sweep:
+            out: Optional[Path] = None, resume: bool = False, writer: bool = True) -> Sweep:
     """Checks a sweep command and builds every setting's run objects; reads a resumed folder, writes nothing.
 
     Args are the `evojax-rl sweep` flags (`grid` / `sample` as their `KEY=...` texts). ValueError (one line:
-    field, value, what is allowed) on any bad input, before anything runs.
+    field, value, what is allowed) on any bad input, before anything runs. `writer=False` (a process other than 0
+    of a multi-process sweep, which writes nothing) skips the check that `out` is new: process 0 may have made it.
     """
     found = _inputs(grid, sample, file)
     seeds = seeds if seeds is not None else found.get("seeds")
@@ -205,7 +206,8 @@ def prepare(env_id: Optional[str], *, grid: Sequence[str] = (), sample: Sequence
         plan = planning.make_plan(env_id, base, found["grid"], found["sample"], samples, 5 if seeds is None else seeds)
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         out = out or Path("runs") / f"sweep-{env_id}-{stamp}"
-        _check_new_folder(out)
+        if writer:
+            _check_new_folder(out)
     env = envs.make(plan.env_id)
     built = [settings.build(plan.settings(i), env) for i in range(len(plan.points))]
     grouped = runner.group_variants([(config, evaluation) for config, _, evaluation, _ in built])
@@ -284,17 +286,19 @@ def _order(row: dict[str, str]) -> tuple[int, int]:
     return int(row["setting"]), int(row["seed"])
 
 
-def execute(sweep: Sweep, quiet: bool = False, top: int = 10) -> Outcome:
+def execute(sweep: Sweep, quiet: bool = False, top: int = 10, write: bool = True) -> Outcome:
     """Runs every unfinished group (one progress bar on stderr over the runs), writing the folder as it goes, then
-    the plots; returns the `Outcome` (its text: the `top` settings by final best fitness)."""
+    the plots; returns the `Outcome` (its text: the `top` settings by final best fitness). `write=False` (the
+    processes other than 0 of a multi-process sweep) runs the same programs and writes nothing."""
     import jax
     import jax.numpy as jnp
     from tqdm import tqdm
 
     plan, out = sweep.plan, sweep.out
     start = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
-    if not sweep.resumed:
+    if write:
+        out.mkdir(parents=True, exist_ok=True)
+    if write and not sweep.resumed:
         description = {**plan.to_json(), "groups": [members for _, _, members in sweep.groups],
                        "target": sweep.target, "target_from": sweep.target_from}
         partial = out / ".sweep.json.partial"
@@ -330,16 +334,18 @@ def execute(sweep: Sweep, quiet: bool = False, top: int = 10) -> Outcome:
         new_rows, new_curves = _group_rows(sweep, g, members, series, ran[0] - began, time.perf_counter() - ran[0])
         curves = sorted(curves + new_curves, key=lambda r: (*_order(r), int(r["generation"])))
         rows = sorted(rows + new_rows, key=_order)
-        _write_csv(out / "curves.csv", CURVE_COLUMNS, curves)
-        _write_csv(out / "runs.csv", columns(plan), rows)
+        if write:
+            _write_csv(out / "curves.csv", CURVE_COLUMNS, curves)
+            _write_csv(out / "runs.csv", columns(plan), rows)
         compiled += 1
         bar.update(len(new_rows))
     bar.close()
     stats = report.setting_stats(plan, rows)
     files = [out / "runs.csv", out / "curves.csv", out / "curves.png"]
-    report.write_curves(out / "curves.png", plan, curves, stats)
-    if report.write_heatmap(out / "heatmap.png", plan, stats):
-        files.append(out / "heatmap.png")
+    if write:
+        report.write_curves(out / "curves.png", plan, curves, stats)
+        if report.write_heatmap(out / "heatmap.png", plan, stats):
+            files.append(out / "heatmap.png")
     seconds = time.perf_counter() - start
     text = "\n".join([
         report.table(plan, stats, sweep.target, sweep.target_from, top),
