@@ -162,11 +162,11 @@ def test_a_task_without_gymnasium_bounds_gets_unbounded_observation_spaces():
         assert np.all(low == -np.inf) and np.all(high == np.inf) and low.shape == (2,)
 
 
-def test_cartpole_through_gymnax_face_under_jit_vmap_scan():
-    env = envs.to_gymnax("CartPole-v1")
-    params, n, steps = env.default_params, 16, 400
-    assert env.num_actions == 2 and env.action_space(params).n == 2 and env.observation_space(params).shape == (4,)
-    obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(0), n), params)
+def _random_rollout(env, n: int, steps: int):
+    """A gymnax-style loop: `jax.jit` of a `lax.scan` over `steps` of `jax.vmap(env.step)` over `n` envs with
+    random actions. Returns per step `[steps, n, ...]`: obs, the state's step count, reward, done, info, action."""
+    params = env.default_params
+    _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(0), n), params)
 
     @jax.jit
     def run(state, key):
@@ -177,9 +177,16 @@ def test_cartpole_through_gymnax_face_under_jit_vmap_scan():
                 jax.random.split(step_key, n), state, action, params)
             return state, (obs, state.time, reward, done, info, action)
 
-        return jax.lax.scan(body, state, jax.random.split(key, steps))
+        return jax.lax.scan(body, state, jax.random.split(key, steps))[1]
 
-    _, (obs, time, reward, done, info, action) = run(state, jax.random.key(1))
+    return run(state, jax.random.key(1))
+
+
+def test_cartpole_through_gymnax_face_under_jit_vmap_scan():
+    env = envs.to_gymnax("CartPole-v1")
+    params, n, steps = env.default_params, 16, 400
+    assert env.num_actions == 2 and env.action_space(params).n == 2 and env.observation_space(params).shape == (4,)
+    obs, time, reward, done, info, action = _random_rollout(env, n, steps)
     assert obs.shape == (steps, n, 4) and obs.dtype == jnp.float32
     assert reward.dtype == jnp.float32 and done.dtype == jnp.bool_ and action.dtype == jnp.int32
     assert set(np.unique(action)) == {0, 1}
@@ -227,21 +234,9 @@ def test_lunar_lander_through_gymnax_face_traces_under_jit_vmap_scan():
 def test_lunar_lander_through_gymnax_face_runs_under_jit_vmap_scan():
     """A gymnax-style loop actually run on LunarLander-v3: random actions, episodes end and restart."""
     env = envs.to_gymnax("LunarLander-v3")
-    params, n, steps = env.default_params, 8, 400
-    _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(0), n), params)
-
-    @jax.jit
-    def run(state, key):
-        def body(state, key):
-            act_key, step_key = jax.random.split(key)
-            action = jax.vmap(env.action_space(params).sample)(jax.random.split(act_key, n))
-            obs, state, reward, done, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-                jax.random.split(step_key, n), state, action, params)
-            return state, (obs, reward, done, info["discount"])
-
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[1]
-
-    obs, reward, done, discount = (np.asarray(x) for x in run(state, jax.random.key(1)))
+    n, steps = 8, 400
+    obs, _, reward, done, info, _ = (jax.tree.map(np.asarray, x) for x in _random_rollout(env, n, steps))
+    discount = info["discount"]
     assert obs.shape == (steps, n, 8) and np.isfinite(obs).all()
     # Random landers crash within a few hundred steps (Gymnasium's average is about 90): every env restarts.
     assert done.sum() > n and done.any(axis=0).all()

@@ -145,21 +145,28 @@ def test_two_processes_give_the_two_device_run():
         assert len(one[layout]["history"]) == 3 and one[layout]["stop_reason"] == "generations"
 
 
-def test_the_cli_runs_one_ga_on_two_processes_and_only_process_0_writes(tmp_path):
-    """`evojax-rl run --coordinator --num-processes --process-id` on two one-device processes writes the run
-    folder (log, champion, checkpoint) of the same command on one process with two devices."""
-    import numpy as np
-
-    command = ["run", "CartPole-v1", "--pop", "64", "--generations", "3", "--set", "policy.hidden=[8]", "--target",
-               "1e9", "--quiet", "--checkpoint-every", "1"]
+def _cli_on_two_processes(tmp_path, command: list[str]) -> tuple[Path, Path]:
+    """`evojax-rl COMMAND` on two one-device processes joined over 127.0.0.1 and, meanwhile, on one process with
+    two devices; returns their output folders (process 0's, the one process's) once all three have exited 0.
+    Process 1 is given a folder too, and must not create it."""
     cli = ("-m", "evojax_rl")
     coordinator = f"127.0.0.1:{_free_port()}"
     procs = [_launch(*command, "--out", str(tmp_path / f"process{i}"), "--coordinator", coordinator,
                      "--num-processes", "2", "--process-id", str(i), script=cli) for i in range(2)]
     procs.append(_launch(*command, "--out", str(tmp_path / "one"), devices=2, script=cli))
     _wait(procs)
-    two, one = tmp_path / "process0", tmp_path / "one"
     assert not (tmp_path / "process1").exists()
+    return tmp_path / "process0", tmp_path / "one"
+
+
+def test_the_cli_runs_one_ga_on_two_processes_and_only_process_0_writes(tmp_path):
+    """`evojax-rl run --coordinator --num-processes --process-id` on two one-device processes writes the run
+    folder (log, champion, checkpoint) of the same command on one process with two devices."""
+    import numpy as np
+
+    two, one = _cli_on_two_processes(tmp_path, ["run", "CartPole-v1", "--pop", "64", "--generations", "3", "--set",
+                                                "policy.hidden=[8]", "--target", "1e9", "--quiet",
+                                                "--checkpoint-every", "1"])
     assert (two / "log.csv").read_text() == (one / "log.csv").read_text()
     for name in ("champion.npz", "checkpoint.npz"):
         with np.load(two / name) as a, np.load(one / name) as b:
@@ -174,24 +181,17 @@ def test_a_sweep_spreads_its_runs_over_two_processes(tmp_path):
     one process with two devices; only process 0 writes."""
     import csv
 
-    command = ["sweep", "CartPole-v1", "--grid", "mutation.rate=0.05,0.2", "--seeds", "3", "--set", "pop=32",
-               "--set", "generations=3", "--set", "policy.hidden=[4]", "--quiet"]
-    cli = ("-m", "evojax_rl")
-    coordinator = f"127.0.0.1:{_free_port()}"
-    procs = [_launch(*command, "--out", str(tmp_path / f"process{i}"), "--coordinator", coordinator,
-                     "--num-processes", "2", "--process-id", str(i), script=cli) for i in range(2)]
-    procs.append(_launch(*command, "--out", str(tmp_path / "one"), devices=2, script=cli))
-    _wait(procs)
-    assert not (tmp_path / "process1").exists()
+    two, one = _cli_on_two_processes(tmp_path, ["sweep", "CartPole-v1", "--grid", "mutation.rate=0.05,0.2",
+                                                "--seeds", "3", "--set", "pop=32", "--set", "generations=3", "--set",
+                                                "policy.hidden=[4]", "--quiet"])
     timing = ("group_compile_s", "group_run_s", "run_s")
 
     def rows(folder):
         with open(folder / "runs.csv") as f:
             return [{k: v for k, v in row.items() if k not in timing} for row in csv.DictReader(f)]
 
-    assert len(rows(tmp_path / "one")) == 6
-    assert rows(tmp_path / "process0") == rows(tmp_path / "one")
-    assert (tmp_path / "process0" / "curves.csv").read_text() == (tmp_path / "one" / "curves.csv").read_text()
+    assert len(rows(one)) == 6 and rows(two) == rows(one)
+    assert (two / "curves.csv").read_text() == (one / "curves.csv").read_text()
 
 
 @pytest.mark.slow
