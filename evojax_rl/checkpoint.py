@@ -23,7 +23,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -32,13 +31,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from evojax_rl import hosts
+from evojax_rl import hosts, run_dir
 from evojax_rl.sharding import to_host
 from evojax_rl.trainer import Snapshot
 
 FORMAT = "evojax-rl checkpoint 1"
 NAME = "checkpoint.npz"
-PARTIAL = ".checkpoint.npz.partial"
+PARTIAL = run_dir.partial_path(Path(NAME)).name
 
 
 def _digest(entries: dict[str, np.ndarray]) -> str:
@@ -61,8 +60,9 @@ def _host(x) -> np.ndarray:
 def save(run: Path, snapshot: Snapshot, description: dict[str, Any]) -> Path:
     """Writes `snapshot` and `description` (JSON-able) to `run/checkpoint.npz`.
 
-    The file is written under a temporary name, flushed to disk and renamed over the previous checkpoint, so a
-    process killed at any moment leaves either the previous checkpoint or the new one, never a torn file. In a
+    The file is written under a temporary name, flushed to disk and renamed over the previous checkpoint
+    (`run_dir.write_atomically`), so a process killed at any moment leaves either the previous checkpoint or the
+    new one, never a torn file. In a
     run of several processes every process must call it (the state's shards are gathered); process 0 writes.
     """
     run = Path(run)
@@ -83,17 +83,7 @@ def save(run: Path, snapshot: Snapshot, description: dict[str, Any]) -> Path:
     entries["sha256"] = np.asarray(_digest(entries))
     buffer = io.BytesIO()
     np.savez(buffer, **entries)
-    partial = run / PARTIAL
-    with open(partial, "wb") as file:
-        file.write(buffer.getbuffer())
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(partial, run / NAME)
-    directory = os.open(run, os.O_RDONLY)
-    try:
-        os.fsync(directory)  # the rename itself survives a power cut
-    finally:
-        os.close(directory)
+    run_dir.write_atomically(run / NAME, buffer.getvalue())
     return run / NAME
 
 

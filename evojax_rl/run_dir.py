@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import zipfile
 from pathlib import Path
 from typing import Any, Sequence
@@ -28,6 +29,27 @@ except ImportError:  # pragma: no cover
 LOG_COLUMNS = ("generation", "best", "mean", "std", "real_steps", "computed_steps", "mutation_rate",
                "mutation_sigma", "immigrant_p", "frontier_weight")
 RUN_FILES = ("config.toml", "log.csv", "champion.npz", "summary.json", "checkpoint.npz")
+
+
+def partial_path(path: Path) -> Path:
+    """Where `write_atomically` writes `path` before renaming it: `.NAME.partial` beside it."""
+    return path.with_name(f".{path.name}.partial")
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Writes `data` to `path` so that a process killed at any moment leaves the old file or the new one, never a
+    torn one: under `partial_path(path)`, flushed to disk, renamed over `path`, and the rename made durable."""
+    partial = partial_path(Path(path))
+    with open(partial, "wb") as file:
+        file.write(data)
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(partial, path)
+    directory = os.open(partial.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)  # the rename itself survives a power cut
+    finally:
+        os.close(directory)
 
 
 def prepare(path: Path, force: bool) -> Path:

@@ -21,8 +21,8 @@ import contextlib
 import csv
 import dataclasses
 import datetime
+import io
 import json
-import os
 import sys
 import threading
 import time
@@ -33,7 +33,7 @@ import numpy as np
 
 import envs
 from envs.core import Env
-from evojax_rl import settings
+from evojax_rl import run_dir, settings
 from evojax_rl.evaluation import EvalConfig, Task
 from evojax_rl.experiments import runner
 from evojax_rl.ga import GAConfig, GAParams
@@ -226,15 +226,12 @@ def prepare(env_id: Optional[str], *, grid: Sequence[str] = (), sample: Sequence
 
 
 def _write_csv(path: Path, header: Sequence[str], rows: list[dict[str, str]]) -> None:
-    """`rows` as `path`, atomically: written and flushed under a temporary name, then renamed over `path`."""
-    partial = path.with_name(f".{path.name}.partial")
-    with open(partial, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(header))
-        writer.writeheader()
-        writer.writerows(rows)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(partial, path)
+    """`rows` as `path`, atomically (`run_dir.write_atomically`)."""
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(header))
+    writer.writeheader()
+    writer.writerows(rows)
+    run_dir.write_atomically(path, text.getvalue().encode())
 
 
 def _group_rows(sweep: Sweep, group: int, members: list[int], series: dict[str, np.ndarray], compile_s: float,
@@ -301,9 +298,7 @@ def execute(sweep: Sweep, quiet: bool = False, top: int = 10, write: bool = True
     if write and not sweep.resumed:
         description = {**plan.to_json(), "groups": [members for _, _, members in sweep.groups],
                        "target": sweep.target, "target_from": sweep.target_from}
-        partial = out / ".sweep.json.partial"
-        partial.write_text(json.dumps(description, indent=1) + "\n")
-        os.replace(partial, out / "sweep.json")
+        run_dir.write_atomically(out / "sweep.json", (json.dumps(description, indent=1) + "\n").encode())
     total = len(plan.points) * plan.seeds
     n = len(sweep.groups)
     if not quiet:
