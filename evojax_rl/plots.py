@@ -49,21 +49,6 @@ def read_log(path: Path) -> dict[str, np.ndarray]:
         raise ValueError(f"RUN_DIR: {str(file)!r} is corrupt ({type(err).__name__}: {err})") from None
 
 
-def env_id_of(path: Path) -> Optional[str]:
-    """The run's env id: from `config.toml`'s first line (written when the run starts), else from `champion.npz`;
-    None when the folder has neither."""
-    path = Path(path)
-    config = path / "config.toml"
-    if config.is_file():
-        with open(config) as f:
-            words = f.readline().split()
-        if words[:3] == ["#", "evojax-rl", "run"] and len(words) == 4:
-            return words[3]
-    if (path / "champion.npz").is_file():
-        return run_dir.load_champion(path)[0]
-    return None
-
-
 def plot_run(path: Path, out: Optional[Path] = None) -> tuple[Path, int]:
     """Draws the run in folder `path` to `out` (default `RUN/log.png`; the suffix picks the format), FIGSIZE at DPI.
 
@@ -87,7 +72,7 @@ def plot_run(path: Path, out: Optional[Path] = None) -> tuple[Path, int]:
                          + ", ".join(f".{name}" for name in sorted(formats)))
     if not out.parent.is_dir():
         raise ValueError(f"--out: {str(out.parent)!r} is not a folder")
-    env_id = env_id_of(path)
+    env_id = run_dir.env_id_of(path)
     gens = log["generation"]
     style = {"marker": "o"} if len(gens) == 1 else {}  # a single generation draws no line, only the point
 

@@ -14,7 +14,7 @@ import json
 import os
 import zipfile
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -67,9 +67,27 @@ def prepare(path: Path, force: bool) -> Path:
     return path
 
 
+CONFIG_HEADER = "# evojax-rl run"  # config.toml's first line, followed by the env id
+
+
 def write_config(path: Path, env_id: str, settings: dict[str, Any]) -> None:
     """Writes `config.toml`: the resolved settings, to feed back with `--config`."""
-    (path / "config.toml").write_text(f"# evojax-rl run {env_id}\n" + tomli_w.dumps(nest(settings)))
+    (path / "config.toml").write_text(f"{CONFIG_HEADER} {env_id}\n" + tomli_w.dumps(nest(settings)))
+
+
+def env_id_of(path: Path) -> Optional[str]:
+    """The run's env id: from `config.toml`'s first line (written when the run starts), else from `champion.npz`;
+    None when the folder has neither."""
+    path = Path(path)
+    config = path / "config.toml"
+    if config.is_file():
+        with open(config) as f:
+            words = f.readline().split()
+        if words[:-1] == CONFIG_HEADER.split():  # the header, then one word: the id
+            return words[-1]
+    if (path / "champion.npz").is_file():
+        return load_champion(path)[0]
+    return None
 
 
 class LogWriter:

@@ -62,7 +62,7 @@ def test_plot_draws_a_log_only_folder_and_leaves_out_a_row_being_written(run, tm
     """A killed run may hold only log.csv, its last row cut short: the complete rows are drawn."""
     log = (run / "log.csv").read_text()
     (tmp_path / "log.csv").write_text(log + log.splitlines()[-1][:12])
-    assert plots.env_id_of(tmp_path) is None
+    assert run_dir.env_id_of(tmp_path) is None
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "killed.png")]) == 0
     assert "3 generations" in capsys.readouterr().out
     _assert_drawn(tmp_path / "killed.png")
@@ -71,7 +71,7 @@ def test_plot_draws_a_log_only_folder_and_leaves_out_a_row_being_written(run, tm
 def test_plot_of_a_run_in_progress_reads_the_env_from_config(run, tmp_path):
     shutil.copy(run / "config.toml", tmp_path)
     shutil.copy(run / "log.csv", tmp_path)
-    assert plots.env_id_of(tmp_path) == "CartPole-v1"
+    assert run_dir.env_id_of(tmp_path) == "CartPole-v1"
     assert plots.plot_run(tmp_path) == (tmp_path / "log.png", 3)
 
 
