@@ -13,6 +13,11 @@ share a vector instruction.
 the agent's constraints are satisfied): batched, `lax.while_loop` runs every agent until the slowest one is done,
 so one agent needing 60 iterations makes the whole batch do 60; here the batch runs together for the first few
 iterations only, and the agents still running then finish in buffers of their own.
+
+Both trace their functions once per call. `custom_vmap` traces the one-agent version, and the batching rule
+would trace the functions again (and a nested `branch` a third time, the LunarLander step's continuous
+collision inside `evojax_rl.lanes`'s skip of finished lanes); instead the rule evaluates the jaxprs traced for
+the one-agent version (`_Traced`), which also reaches nested calls' caches through their jaxpr equations.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 from jax.custom_batching import custom_vmap
+from jax.extend.core import jaxpr_as_fun
 
 
 def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[Any], Any], operands: Any,
@@ -33,6 +39,7 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
     the lanes per buffer when batched: an int, or a float in (0, 1] for that fraction of the batch (for branches
     that many agents may need). Each pass costs `width` agents of `expensive`.
     """
+    expensive, cheap = _Traced(expensive), _Traced(cheap)
 
     @custom_vmap
     def run(needed, operands):
@@ -85,6 +92,7 @@ def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any],
     agents still running then go on in buffers of `width` lanes (an int, or a fraction of the batch), each buffer
     until its own slowest agent is done. Every agent gets exactly the iterations its own loop would.
     """
+    cond, body = _Traced(cond), _Traced(body)
 
     @custom_vmap
     def run(operands, init):
@@ -118,3 +126,23 @@ def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any],
         return carry, jax.tree.map(lambda _: True, carry)
 
     return run(operands, init)
+
+
+class _Traced:
+    """`fn` traced once per argument shapes: calls evaluate the jaxpr of the first call with those shapes.
+
+    A call under `vmap` sees one agent's shapes, the same as the one-agent trace, so the batching rules of
+    `branch` and `while_loop` re-bind the recorded primitives instead of running the Python function again.
+    """
+
+    def __init__(self, fn: Callable):
+        self.fn, self.jaxprs = fn, {}
+
+    def __call__(self, *args):
+        leaves, tree = jax.tree.flatten(args)
+        shapes = (tree, tuple(jax.typeof(x) for x in leaves))
+        if shapes not in self.jaxprs:
+            jaxpr, out = jax.make_jaxpr(self.fn, return_shape=True)(*args)
+            self.jaxprs[shapes] = jaxpr_as_fun(jaxpr), jax.tree.structure(out)
+        fn, out_tree = self.jaxprs[shapes]
+        return jax.tree.unflatten(out_tree, fn(*leaves))

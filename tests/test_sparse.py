@@ -98,3 +98,29 @@ def test_while_loop_unbatched_is_a_while_loop():
     out = jax.jit(lambda x: sparse.while_loop(_above, _halvings, jnp.float32(1.0), (x, jnp.int32(0))))(
         jnp.float32(100.0))
     assert int(out[1]) == 7 and float(out[0]) == pytest.approx(100.0 / 128)
+
+
+def test_functions_are_traced_once_also_when_nested():
+    """The batching rules evaluate the one-agent jaxprs: each function's Python body runs once per call, also for
+    a branch nested in another branch's function (the LunarLander step inside `lanes`' skip of finished lanes)."""
+    calls = {"inner": 0, "outer": 0, "body": 0}
+
+    def inner(x):
+        calls["inner"] += 1
+        return x * 2.0
+
+    def body(_, c):
+        calls["body"] += 1
+        return c + 1.0
+
+    def outer(x):
+        calls["outer"] += 1
+        y = sparse.branch(x > 0.5, inner, lambda v: v, x)
+        return sparse.while_loop(lambda _, c: c < 3.0, body, (), y)
+
+    x = jnp.linspace(0.0, 1.0, 8)
+    got = jax.jit(jax.vmap(lambda v: sparse.branch(v > 0.2, outer, lambda u: -u, v)))(x)
+    want = jax.vmap(lambda v: jnp.where(v > 0.2, jax.lax.while_loop(lambda c: c < 3.0, lambda c: c + 1.0,
+                                                                     jnp.where(v > 0.5, v * 2.0, v)), -v))(x)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+    assert calls == {"inner": 1, "outer": 1, "body": 1}
