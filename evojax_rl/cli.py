@@ -186,14 +186,12 @@ def _progress(total: int, done: int, quiet: bool):
 
 
 def _platform(mesh) -> dict:
-    """What the run ran on, for its summary: versions, devices and processes."""
-    from importlib.metadata import version
-
+    """What the run ran on, for its summary: versions, CPU, devices and processes."""
     import jax
 
-    devices = [jax.devices()[0]] if mesh is None else list(mesh.devices.flat)
-    return {"jax": jax.__version__, "jaxlib": version("jaxlib"), "backend": jax.default_backend(),
-            "devices": len(devices), "device_kind": devices[0].device_kind, "processes": jax.process_count()}
+    from evojax_rl import machine
+
+    return machine.describe([jax.devices()[0]] if mesh is None else list(mesh.devices.flat))
 
 
 def _new_run(args):

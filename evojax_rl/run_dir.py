@@ -3,7 +3,7 @@
     RUN/config.toml    the resolved settings (feed it back with --config to rerun)
     RUN/log.csv        one row per generation, written as the run goes (no wall-clock columns: deterministic)
     RUN/champion.npz   genome [D] float32, policy (JSON of PolicySpec), env_id
-    RUN/summary.json   scores, env steps, compile and run time, the platform (jax, jaxlib, devices)
+    RUN/summary.json   scores, env steps, compile and run time, the platform (jax, jaxlib, devices, CPU)
     RUN/checkpoint.npz the run's last checkpoint (`evojax_rl.checkpoint`), to continue it with --resume
 """
 
