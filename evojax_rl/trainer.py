@@ -60,6 +60,8 @@ class Termination:
       target: stop once the generation's best agent reaches this mean return over `eval_episodes` fresh
         evaluation episodes (None: no target).
       stagnation: stop after this many generations without a new best fitness (0: never).
+      check_every: the target is checked on generations 0, K, 2K, ... only (a check costs `candidates + 1`
+        agents' `eval_episodes` episodes, on LunarLander about a generation's time).
       eval_episodes: episodes of the target check and of the final champion evaluation.
       candidates: how many of the generation's fittest agents (by training fitness) are re-evaluated on
         `eval_episodes` fresh episodes for those checks, beside the best genome so far.
@@ -71,6 +73,8 @@ class Termination:
                                       optional=True)
     stagnation: int = setting(0, "termination.stagnation",
                               "stop after this many generations without improvement (0: never)", low=0)
+    check_every: int = setting(1, "termination.check_every", "check the target on every K-th generation only",
+                               low=1)
     eval_episodes: int = setting(100, "eval.episodes", "episodes of the target check and the final evaluation",
                                  low=1)
     candidates: int = setting(8, "eval.candidates",
@@ -78,6 +82,10 @@ class Termination:
 
     def __post_init__(self):
         schema.check(self)
+
+    def checks_target(self, generation: int, best: float) -> bool:
+        """Whether the champion is checked against the target after `generation`, whose best fitness was `best`."""
+        return self.target is not None and best >= self.target and generation % self.check_every == 0
 
 
 @dataclasses.dataclass
@@ -181,7 +189,7 @@ def evolve(
             progress_fn(generation, metrics)
         best_so_far, since_best = _record_best(metrics["best"], best_so_far, since_best)
         elapsed = time.perf_counter() - start
-        if termination.target is not None and metrics["best"] >= termination.target:
+        if termination.checks_target(generation, metrics["best"]):
             score = best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
                                     termination.candidates)[1]
             stop_reason = "target" if score >= termination.target else None
