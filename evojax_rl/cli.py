@@ -153,6 +153,14 @@ def _parser() -> argparse.ArgumentParser:
     _add_host_flags(sw)
     _add_cache_flag(sw)
 
+    from evojax_rl.bench import PARTS
+
+    be = sub.add_parser("bench", help="run the speed benchmarks against their baselines, writing the results")
+    be.add_argument("names", nargs="*", metavar="NAME", help=f"parts to run: {', '.join(PARTS)} (default: all)")
+    be.add_argument("--quick", action="store_true", help="small sizes: the whole suite within two minutes")
+    be.add_argument("--out", type=Path, default=Path("benchmarks/results"),
+                    help="results folder (default benchmarks/results): NAME.md, NAME.json, NAME.png")
+
     sub.add_parser("envs", help="list the environments")
     sub.add_parser("presets", help="list the presets")
     sub.add_parser("settings", help="list every setting: key, default, allowed values, meaning (Markdown)")
@@ -165,20 +173,25 @@ def _flag_overrides(args) -> dict:
     return {key: value for key, value in pairs.items() if value is not None}
 
 
-def _progress(total: int, done: int, quiet: bool):
-    """A tqdm bar (stderr) from generation `done` on, showing best/mean fitness and real env-steps/s; a no-op with
+def _progress(termination, done: int, quiet: bool):
+    """A tqdm bar (stderr) from generation `done` on, showing best/mean fitness and real env-steps/s, and saying
+    when the champion is being evaluated after a generation (a target check, or the run's end); a no-op with
     --quiet."""
     if quiet:
         return None, lambda g, m: None
     from tqdm import tqdm
 
-    bar = tqdm(total=total, initial=done, unit="gen", file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(total=termination.generations, initial=done, unit="gen", file=sys.stderr, dynamic_ncols=True)
     last = [time.perf_counter()]
+    evaluating = f"evaluating the champion on {termination.eval_episodes} episodes"
 
     def update(generation, metrics):
         now = time.perf_counter()
         rate = metrics["real_steps"] / max(now - last[0], 1e-9)
         last[0] = now
+        last_one = generation + 1 == termination.generations
+        bar.set_description_str(evaluating if last_one or termination.checks_target(generation, metrics["best"])
+                                else "")
         bar.set_postfix(best=f"{metrics['best']:.1f}", mean=f"{metrics['mean']:.1f}", steps_s=f"{rate:.3g}")
         bar.update(1)
 
@@ -286,7 +299,7 @@ def cmd_run(args) -> int:
         if snapshot is None:
             run_dir.write_config(out, env_id, resolved)
         loggers.append(run_dir.LogWriter(out, snapshot.history if snapshot else ()))
-    bar, progress = _progress(termination.generations, done, quiet)
+    bar, progress = _progress(termination, done, quiet)
     if args.tensorboard is not None and writer:
         from evojax_rl.tensorboard_log import TensorBoardLog
 
@@ -484,6 +497,24 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    """`evojax-rl bench`: runs benchmark parts and writes each one's markdown, JSON and PNG."""
+    from evojax_rl import bench
+
+    for name in args.names:
+        if name not in bench.PARTS:
+            raise UsageError(f"NAME: {name!r} is not allowed; allowed: {', '.join(bench.PARTS)}")
+    if args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"--out: {args.out} is not allowed; allowed: a folder")
+    for name in args.names or bench.PARTS:
+        print(f"bench {name}{' (quick)' if args.quick else ''}: measuring ...", flush=True)
+        report = bench.run(name, args.quick)
+        print("\n".join(report.table()))
+        paths = bench.write(report, args.out, args.quick)
+        print(f"wrote {', '.join(str(p) for p in paths)}", flush=True)
+    return 0
+
+
 def cmd_envs(args) -> int:
     """`evojax-rl envs`: lists the tasks."""
     import envs
@@ -525,7 +556,7 @@ def cmd_settings(args) -> int:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Runs the command line on `argv` (default `sys.argv[1:]`); returns the exit status (2: bad input)."""
     commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "sweep": cmd_sweep,
-                "envs": cmd_envs, "presets": cmd_presets, "settings": cmd_settings}
+                "bench": cmd_bench, "envs": cmd_envs, "presets": cmd_presets, "settings": cmd_settings}
     _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
     try:
         args = _parser().parse_args(argv)

@@ -101,7 +101,7 @@ def test_readme_lists_exactly_the_declared_settings():
 LAYERS = [
     {"envs"},
     {"evojax_rl.schema", "evojax_rl.policy", "evojax_rl.schedules", "evojax_rl.sharding", "evojax_rl.compile_cache",
-     "evojax_rl.hosts"},
+     "evojax_rl.hosts", "evojax_rl.machine"},
     {"evojax_rl.operators", "evojax_rl.fitness"},
     {"evojax_rl.ga"},
     {"evojax_rl.lanes", "evojax_rl.episode_queue", "evojax_rl.rollout", "evojax_rl.evaluation"},
@@ -109,7 +109,7 @@ LAYERS = [
     {"evojax_rl.trainer"},
     {"evojax_rl.settings", "evojax_rl.run_dir", "evojax_rl.checkpoint", "evojax_rl.deploy", "evojax_rl.plots",
      "evojax_rl.tensorboard_log", "evojax_rl.video"},
-    {"evojax_rl.experiments", "evojax_rl.sweep", "evojax_rl.cli", "evojax_rl.__main__"},
+    {"evojax_rl.experiments", "evojax_rl.sweep", "evojax_rl.bench", "evojax_rl.cli", "evojax_rl.__main__"},
 ]
 
 
