@@ -4,17 +4,22 @@ sizes of your choice (`evojax-rl bench scaling` runs the standard ones; the meth
     python benchmarks/bench_scaling.py [--env CartPole-v1] [--pops 64 256 ...] [--generations 4]
                                        [--set KEY=VALUE ...] [--out benchmarks/results]
 
-Writes `scaling.md`, `.json` and `.png` to `--out` (over `evojax-rl bench scaling`'s).
+Writes `scaling-ENV_ID.md`, `.json` and `.png` to `--out`.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
+import os
 
-from evojax_rl import bench
-from evojax_rl.bench import scaling
+# The results' machine line names the devices each size runs on (one per core, as its process gets them).
+os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from evojax_rl import bench  # noqa: E402
+from evojax_rl.bench import scaling  # noqa: E402
 
 
 def main() -> None:
@@ -29,6 +34,7 @@ def main() -> None:
         parser.error("--generations: at least 3 (generations 1 .. G-1 are timed)")
     pops = args.pops or scaling.FULL.get(args.env, scaling.FULL["LunarLander-v3"])
     report = scaling.report(scaling.measure_all({args.env: pops}, args.generations, tuple(args.set)))
+    report.name = f"scaling-{args.env}"  # beside `evojax-rl bench scaling`'s scaling.*, one file set per env
     print("\n".join(report.table()))
     command = "python benchmarks/bench_scaling.py " + " ".join(sys.argv[1:])
     print("wrote", ", ".join(str(p) for p in bench.write(report, args.out, quick=False, command=command.strip())))
