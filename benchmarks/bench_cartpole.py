@@ -6,14 +6,13 @@ sizes of your choice (`evojax-rl bench evaluation` runs the standard ones; the m
 
 from __future__ import annotations
 
-import os
+from evojax_rl.machine import describe, use_all_cpu_cores
 
-os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
+use_all_cpu_cores()  # before jax starts
 
 import argparse  # noqa: E402
 
 from evojax_rl.bench import evaluation  # noqa: E402
-from evojax_rl.machine import describe  # noqa: E402
 
 
 def main() -> None:

@@ -9,10 +9,10 @@ Writes `scaling-ENV_ID.md`, `.json` and `.png` to `--out`.
 
 from __future__ import annotations
 
-import os
+from evojax_rl.machine import use_all_cpu_cores
 
 # The results' machine line names the devices each size runs on (one per core, as its process gets them).
-os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
+use_all_cpu_cores()
 
 import argparse  # noqa: E402
 import sys  # noqa: E402

@@ -9,11 +9,12 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
 import sys
 import time
 from pathlib import Path
 from typing import Optional, Sequence
+
+from evojax_rl import machine
 
 
 class UsageError(Exception):
@@ -23,16 +24,6 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line instead of usage + message
         raise UsageError(f"{self.prog}: {message}")
-
-
-def _use_all_cpu_cores() -> None:
-    """Exposes one XLA CPU device per core (before jax starts), so the population can be sharded over them.
-
-    XLA runs one device's loop on about one core; with one device per core the rollout uses every core.
-    """
-    flag = "--xla_force_host_platform_device_count"
-    if flag not in os.environ.get("XLA_FLAGS", ""):
-        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {flag}={os.cpu_count() or 1}".strip()
 
 
 def _add_cache_flag(parser: argparse.ArgumentParser) -> None:
@@ -201,8 +192,6 @@ def _progress(termination, done: int, quiet: bool):
 def _platform(mesh) -> dict:
     """What the run ran on, for its summary: versions, CPU, devices and processes."""
     import jax
-
-    from evojax_rl import machine
 
     return machine.describe([jax.devices()[0]] if mesh is None else list(mesh.devices.flat))
 
@@ -557,7 +546,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Runs the command line on `argv` (default `sys.argv[1:]`); returns the exit status (2: bad input)."""
     commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "sweep": cmd_sweep,
                 "bench": cmd_bench, "envs": cmd_envs, "presets": cmd_presets, "settings": cmd_settings}
-    _use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
+    machine.use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
     try:
         args = _parser().parse_args(argv)
         return commands[args.command](args)

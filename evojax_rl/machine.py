@@ -8,6 +8,17 @@ from importlib.metadata import version
 from typing import Optional
 
 
+def use_all_cpu_cores(environ=os.environ) -> None:
+    """Exposes one XLA CPU device per core in `environ`'s XLA_FLAGS (before jax starts in that process), unless
+    the flags already set a count, so the population can be sharded over them.
+
+    XLA runs one device's loop on about one core; with one device per core the rollout uses every core.
+    """
+    flag = "--xla_force_host_platform_device_count"
+    if flag not in environ.get("XLA_FLAGS", ""):
+        environ["XLA_FLAGS"] = f"{environ.get('XLA_FLAGS', '')} {flag}={os.cpu_count() or 1}".strip()
+
+
 def cpu_model() -> str:
     """The CPU's model name (Linux's /proc/cpuinfo; elsewhere what `platform` knows)."""
     try:

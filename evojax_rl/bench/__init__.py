@@ -49,6 +49,11 @@ class Report:
         return lines
 
 
+def method(doc: str) -> str:
+    """The paragraph after a benchmark module docstring's first (how it measures), on one line: a report's note."""
+    return " ".join(doc.split("\n\n")[1].split())
+
+
 def run(name: str, quick: bool) -> Report:
     """Runs one part (`PARTS`) at its full or `quick` sizes."""
     if name not in PARTS:

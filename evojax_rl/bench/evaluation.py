@@ -18,7 +18,7 @@ import numpy as np
 
 import envs
 from evojax_rl import settings
-from evojax_rl.bench import Report
+from evojax_rl.bench import Report, method
 from evojax_rl.deploy import gym_returns
 from evojax_rl.operators import mutate
 from evojax_rl.policy import PolicySpec, random_genomes
@@ -105,7 +105,7 @@ def report(rows: list[dict]) -> Report:
                ("real_steps", "real steps", ","), ("computed_steps", "computed steps", ","),
                ("gym_steps_per_s", "Gymnasium steps/s", ",.0f"), ("ratio", "ratio", ",.0f")]
     return Report("evaluation", "CartPole-v1 evaluation: vectorised JAX against a Gymnasium loop", columns, rows,
-                  notes=[" ".join(__doc__.split("\n\n")[1].split())], figure=_figure)
+                  notes=[method(__doc__)], figure=_figure)
 
 
 def run(quick: bool) -> Report:

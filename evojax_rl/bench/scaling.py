@@ -18,7 +18,8 @@ import subprocess
 import sys
 import time
 
-from evojax_rl.bench import Report
+from evojax_rl.bench import Report, method
+from evojax_rl.machine import use_all_cpu_cores
 
 FULL = {"CartPole-v1": [2 ** k for k in range(6, 21, 2)], "LunarLander-v3": [2 ** k for k in range(6, 17, 2)]}
 QUICK = {"CartPole-v1": [64, 1024, 16384]}
@@ -70,7 +71,7 @@ def measure(env_id: str, pop: int, generations: int, assignments: tuple[str, ...
     if generations < 3:
         raise ValueError(f"generations: {generations} is not allowed; allowed: >= 3 (generations 1 .. G-1 are timed)")
     env = dict(os.environ)
-    env.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
+    use_all_cpu_cores(env)
     command = [sys.executable, "-m", "evojax_rl.bench.scaling", env_id, str(pop), str(generations), *assignments]
     proc = subprocess.run(command, stdout=subprocess.PIPE, text=True, env=env)
     if proc.returncode:
@@ -111,7 +112,7 @@ def report(rows: list[dict]) -> Report:
                ("real_steps_per_generation", "real env steps per generation", ",.0f"),
                ("real_steps_per_s", "real env-steps/s", ",.0f"), ("peak_mib", "peak memory MiB", ",.0f")]
     return Report("scaling", "One GA generation against the population", columns, rows,
-                  notes=[" ".join(__doc__.split("\n\n")[1].split())], figure=_figure)
+                  notes=[method(__doc__)], figure=_figure)
 
 
 def run(quick: bool) -> Report:

@@ -20,7 +20,7 @@ import numpy as np
 import envs
 from evojax_rl import settings
 from evojax_rl.trainer import evolve
-from evojax_rl.bench import Report
+from evojax_rl.bench import Report, method
 from evojax_rl.deploy import NumpyPolicy, play
 
 
@@ -118,7 +118,7 @@ def report(rows: list[dict]) -> Report:
                ("sampled", "sampled", ""), ("ratio", "ratio", ",.0f"), ("ours_steps", "env steps/gen", ",.0f"),
                ("compile_s", "compile s", ".1f")]
     return Report("sequential", "A GA generation: vectorised against sequential", columns, rows,
-                  notes=[" ".join(__doc__.split("\n\n")[1].split())], figure=_figure)
+                  notes=[method(__doc__)], figure=_figure)
 
 
 def run(quick: bool) -> Report:

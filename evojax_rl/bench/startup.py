@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from evojax_rl.bench import Report
+from evojax_rl.bench import Report, method
 
 
 def timed_run(env_id: str, generations: int, out: Path, cache: Path) -> dict:
@@ -70,7 +70,7 @@ def report(rows: list[dict]) -> Report:
                ("compile_s", "compile_s", ".1f"), ("compile_cache", "compile_cache", ""), ("run_s", "run_s", ".1f"),
                ("champion", "champion", ".2f")]
     return Report("startup", "A CLI run's start, cold and warm compile cache", columns, rows,
-                  notes=[" ".join(__doc__.split("\n\n")[1].split())], figure=_figure)
+                  notes=[method(__doc__)], figure=_figure)
 
 
 def run(quick: bool) -> Report:
