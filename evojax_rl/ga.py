@@ -13,6 +13,9 @@ One generation (`tell`), on the `[pop, D]` population and its `[pop]` fitness (m
    probability `crossover_rate`, mutated with per-gene rate p_m;
 4. each child is replaced by a fresh random agent with probability p_r(progress) (the paper's random agents).
 
+Steps 3-4 run on `BREED_BLOCK` children at a time once the population is larger, so their temporaries (parents,
+masks, random draws) stay those of one block however large the population grows.
+
 Rates that decay are optax schedules over the generation count (`evojax_rl.schedules`), spanning
 `config.generations`. All functions are pure, so `jax.jit`, `jax.lax.scan` over generations and `jax.vmap` over a
 batch of `GAParams` (many runs in one program) all work.
@@ -259,17 +262,18 @@ def tell(
     elite_genomes = population[operators.elites(fitness, config.elites)]
 
     num_children = config.pop_size - config.elites
-    pairs = -(-num_children // 2)
-    select = operators.SELECTORS[config.selection]
-    size = config.selection_size if config.selection == "truncation" else config.tournament_size
-    first = population[select(k_a, score, pairs, size)]
-    second = population[select(k_b, score, pairs, size)]
-    child_a, child_b = operators.crossover(k_cross, first, second, config.crossover, params.crossover_rate,
-                                           config.crossover_points)
-    children = jnp.concatenate([child_a, child_b])[:num_children]
-    children = operators.mutate(k_mut, children, config.mutation, now["mutation_rate"], now["mutation_sigma"],
-                                params.init_scale)
-    children, _ = operators.inject(k_imm, children, now["immigrant_p"], params.init_scale)
+    keys = (k_a, k_b, k_cross, k_mut, k_imm)
+    if num_children <= BREED_BLOCK:
+        children = _breed(keys, num_children, population, score, config, params, now)
+    else:
+        # Bred BREED_BLOCK children at a time, so the temporaries (parents, masks, random draws: about ten copies
+        # of what is bred) stay those of one block. CartPole-v1 at 2^20 agents: 3.5 GiB peak, 8.0 GiB when they
+        # were bred at once (benchmarks/results/scaling-CartPole-v1.md).
+        blocks = -(-num_children // BREED_BLOCK)
+        children = jax.lax.map(
+            lambda b: _breed(tuple(jax.random.fold_in(k, b) for k in keys), BREED_BLOCK, population, score, config,
+                             params, now), jnp.arange(blocks))
+        children = children.reshape(blocks * BREED_BLOCK, -1)[:num_children]
 
     return state.replace(
         population=jnp.concatenate([elite_genomes, children]),
@@ -281,3 +285,26 @@ def tell(
         frontier_low=frontier_low,
         frontier_high=frontier_high,
     )
+
+
+# Children bred at a time (`tell`). Up to this many children the draws are those of one block; a larger population
+# breeds block b with each of the generation's keys folded with b.
+BREED_BLOCK = 32768
+
+
+def _breed(keys, num_children: int, population: jax.Array, score: jax.Array, config: GAConfig, params: GAParams,
+           now: dict) -> jax.Array:
+    """`[num_children, D]` children of `population [pop, D]`: parent pairs selected by `score`, crossed, mutated,
+    some replaced by random agents; `keys` are those of selection (two), crossover, mutation and immigrants."""
+    k_a, k_b, k_cross, k_mut, k_imm = keys
+    pairs = -(-num_children // 2)
+    select = operators.SELECTORS[config.selection]
+    size = config.selection_size if config.selection == "truncation" else config.tournament_size
+    first = population[select(k_a, score, pairs, size)]
+    second = population[select(k_b, score, pairs, size)]
+    child_a, child_b = operators.crossover(k_cross, first, second, config.crossover, params.crossover_rate,
+                                           config.crossover_points)
+    children = jnp.concatenate([child_a, child_b])[:num_children]
+    children = operators.mutate(k_mut, children, config.mutation, now["mutation_rate"], now["mutation_sigma"],
+                                params.init_scale)
+    return operators.inject(k_imm, children, now["immigrant_p"], params.init_scale)[0]

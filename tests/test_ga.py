@@ -79,3 +79,34 @@ def test_champion_is_scored_on_episodes_that_did_not_pick_it(key):
     # candidates: the 5 fittest (fitness order) then best_genome; the first call picks the last row
     np.testing.assert_array_equal(genome, np.asarray(state.best_genome))
     assert (score, std) == (100.0 - 5, 0.0)
+
+
+def test_a_large_population_is_bred_in_blocks_with_draws_of_their_own(key, monkeypatch):
+    """Above `ga.BREED_BLOCK` children, `tell` breeds one block at a time (bounded memory): elites stay, every
+    child's genes come from the population (no mutation here), the blocks draw different parents, and the
+    population sharded over two devices gives the same children."""
+    monkeypatch.setattr(ga, "BREED_BLOCK", 16)
+    config = ga.GAConfig(genome_size=6, pop_size=64, elites=4, mutation="gaussian", immigrant_decay="constant")
+    params = ga.GAParams(crossover_rate=1.0, mutation_rate=0.0)
+    state = ga.init(key, config, params)
+    fitness = jax.random.normal(jax.random.key(1), (config.pop_size,))
+
+    def tell(s, f):
+        return ga.tell(s, f, config, params)
+
+    new = jax.jit(tell)(state, fitness)
+    old, children = np.asarray(state.population), np.asarray(new.population[config.elites:])
+    np.testing.assert_array_equal(np.asarray(new.population[:4]), old[np.argsort(-np.asarray(fitness))[:4]])
+    assert children.shape == (60, 6)
+    assert all(np.isin(children[:, j], old[:, j]).all() for j in range(6))
+    assert not np.array_equal(children[:16], children[16:32])  # block 1 is not block 0 again
+
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    from evojax_rl.sharding import mesh_over, state_shardings
+
+    mesh = mesh_over(2)
+    shardings = state_shardings(state, config.pop_size, mesh)
+    sharded = jax.jit(tell, in_shardings=(shardings, NamedSharding(mesh, PartitionSpec("pop"))),
+                      out_shardings=shardings)(jax.device_put(state, shardings), fitness)
+    np.testing.assert_array_equal(np.asarray(sharded.population), np.asarray(new.population))
