@@ -110,13 +110,16 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     pl.add_argument("--out", type=Path, metavar="FILE.png", help="the image (default RUN_DIR/log.png; .pdf, .svg too)")
 
-    ex = sub.add_parser("experiment", help="rerun one of the paper's studies (or `list`)")
-    ex.add_argument("name", metavar="NAME", help="a study name, `all`, or `list`")
+    ex = sub.add_parser("experiment", help="rerun one of the paper's studies (or `list`), or vs-rl: the GA against "
+                                           "PPO, DQN and A2C")
+    ex.add_argument("name", metavar="NAME", help="a study name, `all`, `list`, or `vs-rl`")
     ex.add_argument("--seeds", type=int, default=5)
     ex.add_argument("--out", type=Path, default=Path("docs/experiments"), metavar="DIR")
     ex.add_argument("--env", metavar="ENV_ID", help="run the study on another env than the paper's")
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
                     help="override a setting for every variant (repeatable)")
+    ex.add_argument("--methods", default="ga,jax-ppo,ppo,dqn,a2c", metavar="M1,M2,...", help=(
+        "vs-rl only: the methods compared (default: all; ppo, dqn, a2c and jax-ppo need the `baselines` extra)"))
     _add_host_flags(ex)
     _add_cache_flag(ex)
 
@@ -420,7 +423,9 @@ def cmd_plot(args) -> int:
 
 
 def cmd_experiment(args) -> int:
-    """`evojax-rl experiment`: reruns one of the paper's studies (or lists them)."""
+    """`evojax-rl experiment`: reruns one of the paper's studies (or lists them), or the comparison with RL."""
+    if args.name == "vs-rl":
+        return _vs_rl(args)
     writer = _join_hosts(args)  # a study's runs spread over every process's devices; process 0 writes
     from evojax_rl import settings
     from evojax_rl.experiments import STUDIES
@@ -428,6 +433,7 @@ def cmd_experiment(args) -> int:
     if args.name == "list":
         for study in STUDIES.values():
             print(f"{study.name:14s} {study.figure:10s} {study.env_id:16s} {len(study.variants)} variants")
+        print(f"{'vs-rl':14s} {'Fig. 9':10s} {'(3 envs)':16s} the GA against PPO, DQN and A2C")
         return 0
     names = list(STUDIES) if args.name == "all" else [args.name]
     try:
@@ -461,6 +467,43 @@ def cmd_experiment(args) -> int:
         best = max(rows, key=lambda row: row[1][0][0])
         print(f"{name}: {len(rows)} variants x {args.seeds} seeds on {result['env_id']} in {result['seconds']:.0f} s; "
               f"highest final {panels[0]}: {best[0]} ({best[1][0][0]:.3g}); {args.out / name}.md")
+    return 0
+
+
+def _vs_rl(args) -> int:
+    """`evojax-rl experiment vs-rl`: trains the methods one after another, in this process, and writes the
+    comparison."""
+    from evojax_rl import baselines
+    from evojax_rl.experiments import vs_rl
+
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    try:
+        if not methods:
+            raise ValueError(f"--methods: {args.methods!r} names no method; allowed: {', '.join(baselines.METHODS)}")
+        baselines.check_methods(methods)
+        if args.env and args.env not in vs_rl.ENVS:
+            raise ValueError(f"--env: {args.env!r} is not allowed for vs-rl; allowed: {', '.join(vs_rl.ENVS)}")
+        if args.seeds < 1:
+            raise ValueError(f"--seeds: {args.seeds} is out of range; allowed: >= 1")
+        if args.assignments:
+            raise ValueError("--set: not allowed for vs-rl (every method runs with its own tuned settings)")
+        if args.coordinator or args.num_processes or args.process_id is not None:
+            raise ValueError("--coordinator, --num-processes, --process-id: not allowed for vs-rl (its methods run "
+                             "one after another in one process)")
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    from evojax_rl import compile_cache
+
+    compile_cache.enable(args.compile_cache)
+    curves = vs_rl.run(args.out, methods, (args.env,) if args.env else vs_rl.ENVS, args.seeds)
+    import jax
+
+    command = (f"evojax-rl experiment vs-rl --methods {','.join(methods)} --seeds {args.seeds}"
+               + (f" --env {args.env}" if args.env else ""))
+    vs_rl.write_csv(args.out / "vs-rl.csv", curves)
+    vs_rl.write_summary(args.out / "vs-rl.md", curves, command, machine.describe(jax.devices())["summary"])
+    vs_rl.write_plot(args.out / "vs-rl.png", curves)
+    print(f"vs-rl: {len(curves)} runs; {args.out / 'vs-rl'}.md")
     return 0
 
 

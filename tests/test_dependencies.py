@@ -11,7 +11,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
-IMPORT_NAMES = {"tomli-w": "tomli_w", "tensorboardx": "tensorboardX"}  # distribution -> module, where they differ
+# distribution -> module, where they differ
+IMPORT_NAMES = {"tomli-w": "tomli_w", "tensorboardx": "tensorboardX", "pyyaml": "yaml"}
 FIRST_PARTY = {"evojax_rl", "envs"}
 
 
