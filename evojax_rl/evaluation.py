@@ -2,7 +2,10 @@
 and the episode-length schedule (`horizon`). The lockstep rollout itself is `evojax_rl.rollout`.
 
 None of the lane schedules (`chunk`, `compaction`, `skip_done`, `refill`) changes a result, only how many masked
-steps are computed and how often the env step is compiled (`tests/test_rollout.py`).
+steps are computed and how often the env step is compiled (`tests/test_rollout.py`), up to float32 rounding: each
+compaction level is a copy of the env step compiled for its own buffer size, which XLA may fuse, and so round,
+differently (seen once: in 4 CartPole-v1 generations of 1,000 agents x 2 episodes, one episode was a step longer
+with compaction [2, 2, 2] than with [8, 8]; the populations bred from them were the same).
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ Both run the same policies (MLP 4-16-2), in the same run on the same machine. Tw
 paper's random agents from U(-1, 1) (a first generation: most episodes end within ~20 steps, so most computed
 steps are masked), and `evolved`, a population late in a run (a champion evolved by `evojax_rl.evolve` and its
 gaussian mutants, p_m 0.1, sigma 0.1: long episodes). The JAX side shards the population over the local devices
-(one per core on a CPU, as the CLI sets). Real steps are steps of agents whose episode was still running (what
-Gymnasium would have computed); computed steps include the masked ones.
+(one per core on a CPU, as the CLI sets) with the tuned CartPole preset's lane schedule (`eval.compaction`). Real
+steps are steps of agents whose episode was still running (what Gymnasium would have computed); computed steps
+include the masked ones.
 """
 
 from __future__ import annotations
@@ -50,7 +51,8 @@ def jax_rate(genomes: np.ndarray, repeats: int, chunk: int) -> dict:
     population = jax.numpy.asarray(genomes)
     if mesh is not None:
         population = jax.device_put(population, state_shardings(population, pop, mesh))
-    program = jax.jit(lambda k, p: evaluate(k, p, env, SPEC, chunk=chunk, mesh=mesh))
+    compaction = settings.build(settings.resolve("CartPole-v1"), env)[2].compaction  # the tuned lane schedule
+    program = jax.jit(lambda k, p: evaluate(k, p, env, SPEC, chunk=chunk, mesh=mesh, compaction=compaction))
     t0 = time.perf_counter()
     compiled = program.lower(jax.random.key(1), population).compile()
     compile_s = time.perf_counter() - t0
