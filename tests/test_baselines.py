@@ -3,13 +3,21 @@ consistent curve; the comparison resumes, reports and rejects bad input before a
 
 import csv
 import dataclasses
+import importlib.util
 import json
+import sys
 
+import gymnasium
 import pytest
 
 from evojax_rl import baselines, cli
 from evojax_rl.baselines import Curve
 from evojax_rl.experiments import vs_rl
+
+# Skips without importing: importing rl_zoo3 replaces Gymnasium's TimeLimit in the whole process.
+needs_baselines = pytest.mark.skipif(
+    any(importlib.util.find_spec(p) is None for p in ("rl_zoo3", "stable_baselines3", "rejax", "torch")),
+    reason="the `baselines` extra is not installed")
 
 
 def _check_curve(curve: Curve, method: str, env_id: str):
@@ -32,9 +40,8 @@ def test_ga_curve_on_cartpole_reaches_the_threshold():
     assert curve.steps_to_threshold == curve.total_steps and curve.gym_mean == 500.0
 
 
+@needs_baselines
 def test_jax_ppo_takes_the_zoo_settings_and_trains_on_our_env():
-    pytest.importorskip("rejax")
-    pytest.importorskip("rl_zoo3")
     from evojax_rl.baselines import jax_ppo
 
     config = jax_ppo.rejax_config("CartPole-v1")
@@ -47,14 +54,16 @@ def test_jax_ppo_takes_the_zoo_settings_and_trains_on_our_env():
     assert curve.parallel == 8 and curve.budget == 4096 and curve.env_steps[0] == 0
 
 
+@needs_baselines
 @pytest.mark.parametrize("algo", ["ppo", "dqn", "a2c"])
 def test_sb3_trains_with_the_zoo_settings(algo):
-    pytest.importorskip("stable_baselines3")
-    pytest.importorskip("rl_zoo3")
     from evojax_rl.baselines import sb3
 
+    time_limit = gymnasium.wrappers.TimeLimit
     curve = sb3.train(algo, "CartPole-v1", seed=0, evals=4, eval_episodes=2, gym_episodes=2, budget=2048)
     _check_curve(curve, algo, "CartPole-v1")
+    # The zoo's patch of Gymnasium stayed in the child process that trained.
+    assert gymnasium.wrappers.TimeLimit is time_limit and "rl_zoo3" not in sys.modules
     assert curve.parallel == {"ppo": 8, "dqn": 1, "a2c": 8}[algo] and curve.budget == 2048
     assert curve.total_steps <= 2048 + curve.parallel * 32
 

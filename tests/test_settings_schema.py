@@ -109,6 +109,7 @@ LAYERS = [
     {"evojax_rl.trainer"},
     {"evojax_rl.settings", "evojax_rl.run_dir", "evojax_rl.checkpoint", "evojax_rl.deploy", "evojax_rl.plots",
      "evojax_rl.tensorboard_log", "evojax_rl.video"},
+    {"evojax_rl.baselines"},
     {"evojax_rl.experiments", "evojax_rl.sweep", "evojax_rl.bench", "evojax_rl.cli", "evojax_rl.__main__"},
 ]
 

@@ -23,13 +23,15 @@ SB3_PPO_DEFAULTS = dict(n_envs=1, n_steps=2048, batch_size=64, n_epochs=10, gamm
 
 
 def zoo_hyperparams(algo: str, env_id: str) -> dict:
-    """rl-baselines3-zoo's hyperparameters for `algo` on `env_id`, as its YAML file gives them."""
-    import importlib.resources
+    """rl-baselines3-zoo's hyperparameters for `algo` on `env_id`, as its YAML file gives them. The file is read
+    without importing rl_zoo3, whose import replaces Gymnasium's `TimeLimit` wrapper (`sb3.py`)."""
+    import importlib.util
+    from pathlib import Path
 
     import yaml
 
-    text = (importlib.resources.files("rl_zoo3") / "hyperparams" / f"{algo}.yml").read_text()
-    table = yaml.safe_load(text)
+    package = Path(importlib.util.find_spec("rl_zoo3").submodule_search_locations[0])
+    table = yaml.safe_load((package / "hyperparams" / f"{algo}.yml").read_text())
     if env_id not in table:
         raise ValueError(f"ENV_ID: rl-baselines3-zoo has no {algo} hyperparameters for {env_id!r}")
     return dict(table[env_id])

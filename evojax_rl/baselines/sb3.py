@@ -6,13 +6,20 @@ the network, and the budget `n_timesteps`. The run is then trained with an `Eval
 scores the policy on `eval_episodes` fresh deterministic episodes every `budget / evals` env steps and stops training
 once that mean reaches the env's reward threshold (`StopTrainingOnRewardThreshold`). The evaluations' own time is
 not counted in `wall_s`. Torch runs on one thread: one process, as a user of these libraries runs it on a CPU.
+
+Each run trains in a child process of its own: importing rl_zoo3 replaces Gymnasium's `TimeLimit` wrapper for the
+whole process (`rl_zoo3.gym_patches`, which the zoo trains with), and the caller's Gymnasium stays as it was.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
+import json
+import subprocess
+import sys
 import tempfile
 import time
 
@@ -54,8 +61,18 @@ def _callback(eval_env, threshold: float, eval_freq: int, eval_episodes: int, se
 
 def train(algo: str, env_id: str, seed: int = 0, evals: int = 25, eval_episodes: int = 10, gym_episodes: int = 100,
           budget: int = 0) -> Curve:
-    """Trains `algo` (`ppo`, `dqn` or `a2c`) on `env_id` with the zoo's settings; `budget` > 0 replaces the zoo's
-    `n_timesteps` (for a quick check)."""
+    """Trains `algo` (`ppo`, `dqn` or `a2c`) on `env_id` with the zoo's settings, in a child process; `budget` > 0
+    replaces the zoo's `n_timesteps` (for a quick check)."""
+    arguments = json.dumps([algo, env_id, seed, evals, eval_episodes, gym_episodes, budget])
+    child = subprocess.run([sys.executable, "-m", "evojax_rl.baselines.sb3", arguments], stdout=subprocess.PIPE,
+                           text=True)
+    if child.returncode:
+        raise RuntimeError(f"{algo} on {env_id}, seed {seed}: training failed (exit status {child.returncode})")
+    return Curve(**json.loads(child.stdout.strip().splitlines()[-1]))
+
+
+def _train(algo: str, env_id: str, seed: int, evals: int, eval_episodes: int, gym_episodes: int,
+           budget: int) -> Curve:
     import torch
     from rl_zoo3.exp_manager import ExperimentManager
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -84,3 +101,7 @@ def train(algo: str, env_id: str, seed: int = 0, evals: int = 25, eval_episodes:
                  threshold=threshold, env_steps=callback.env_steps, wall_s=callback.wall_s, score=callback.score,
                  steps_to_threshold=steps, wall_to_threshold=seconds, gym_mean=float(np.mean(returns)),
                  gym_std=float(np.std(returns)), gym_episodes=gym_episodes, compile_s=compile_s)
+
+
+if __name__ == "__main__":  # the child process of `train`: the curve as JSON on its last line
+    print(json.dumps(dataclasses.asdict(_train(*json.loads(sys.argv[1])))))
