@@ -60,7 +60,9 @@ def run(out: Path, methods: tuple[str, ...], env_ids: tuple[str, ...], seeds: in
                     continue
                 say(f"{method} on {env_id}, seed {seed}: training ...")
                 curve = train(method, env_id, seed)
-                path.write_text(json.dumps(dataclasses.asdict(curve)))
+                partial = path.with_suffix(".part")  # renamed once whole: a kill never leaves half a file
+                partial.write_text(json.dumps(dataclasses.asdict(curve)))
+                partial.replace(path)
                 reached = ("threshold not reached" if curve.steps_to_threshold is None else
                            f"threshold at {curve.steps_to_threshold:,} env steps, {curve.wall_to_threshold:.1f} s")
                 say(f"{method} on {env_id}, seed {seed}: {reached}; Gymnasium {curve.gym_mean:.1f} ± "
