@@ -118,7 +118,9 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--env", metavar="ENV_ID", help="run the study on another env than the paper's")
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
                     help="override a setting for every variant (repeatable)")
-    ex.add_argument("--methods", default="ga,jax-ppo,ppo,dqn,a2c", metavar="M1,M2,...", help=(
+    from evojax_rl.baselines import METHODS
+
+    ex.add_argument("--methods", default=",".join(METHODS), metavar="M1,M2,...", help=(
         "vs-rl only: the methods compared (default: all; ppo, dqn, a2c and jax-ppo need the `baselines` extra)"))
     _add_host_flags(ex)
     _add_cache_flag(ex)
