@@ -31,13 +31,17 @@ from jax.extend.core import jaxpr_as_fun
 
 
 def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[Any], Any], operands: Any,
-           width: int | float = 32) -> Any:
+           width: int | float = 32, below: int = 0) -> Any:
     """`expensive(operands)` if `needed` (a bool scalar per agent) else `cheap(operands)`.
 
     Both functions take the operand pytree and return pytrees of the same structure, shapes and dtypes; they must
     not close over traced values (pass those in `operands`: `custom_vmap` allows no closed-over tracers). `width` is
     the lanes per buffer when batched: an int, or a float in (0, 1] for that fraction of the batch (for branches
     that many agents may need). Each pass costs `width` agents of `expensive`.
+
+    `below`: a batch of fewer lanes runs `expensive` on every lane, with no `cheap` pass and no buffers. Only for
+    a pair where `expensive` gives `cheap`'s result too where `needed` is false (a fast path and the general
+    case): at small batches a pass costs about the same whatever its width, so one is cheaper than two.
     """
     expensive, cheap = _Traced(expensive), _Traced(cheap)
 
@@ -51,6 +55,9 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
         if not needed_batched:
             needed = jnp.broadcast_to(needed, (axis_size,))
         axes = jax.tree.map(lambda b: 0 if b else None, ops_batched)
+        if axis_size < below:
+            out = jax.vmap(expensive, in_axes=(axes,))(operands)
+            return out, jax.tree.map(lambda _: True, out)
         out = jax.vmap(cheap, in_axes=(axes,))(operands)
         out = _buffered(operands, ops_batched, needed, _lanes(width, axis_size), axis_size, out,
                         lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked))

@@ -1,21 +1,26 @@
-"""The LunarLander solver's shortcut for agents in free flight (`solver.solve`'s per-agent branch).
+"""The LunarLander solver's shortcuts (`solver.solve`'s per-agent branches): joints only in free flight, one
+slot per leg for most agents in contact.
 
-A contact slot without manifold points is inert, so an agent without contact points that solves only its joints
-must get exactly the numbers of the full six-slot island. Checked, batched, on Gymnasium's states along
-heuristic episodes.
+A contact slot without manifold points is inert, so an agent that solves only the slots with points, in island
+order, must get exactly the numbers of the full six-slot island. Checked, batched, on Gymnasium's states along
+heuristic episodes (flight, touchdown, resting on the legs) and random ones (every step up to the crash).
 """
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from envs.lunar_lander import contacts, solver
 from envs.testing import lunar_lander_gym
 
 
-def _states():
-    """Gymnasium's states along two heuristic episodes, every 8th step: flight, touchdown, resting on the legs."""
-    transitions = lunar_lander_gym.collect_transitions(range(2), "heuristic", every=8)
+@pytest.fixture(scope="module")
+def states():
+    """Gymnasium's states along two heuristic episodes, every 8th step, and nine random ones, every step (the
+    random ones of seeds 7 and 8 put a leg on two terrain edges, in 3 states)."""
+    transitions = (lunar_lander_gym.collect_transitions(range(2), "heuristic", every=8)
+                   + lunar_lander_gym.collect_transitions(range(9), "random"))
     return jax.tree.map(lambda *x: jnp.stack(x), *[t[0] for t in transitions])
 
 
@@ -26,14 +31,25 @@ def _island(state, slots=None):
     joints = tuple(tuple(state.joint_impulse[k, i] for i in range(4)) for k in range(2))
     args = (bodies, manifolds, carried, joints, (0.0, 0.0), 0.0, -10.0, 180, 60)
     out = solver.solve(*args) if slots is None else solver.island(*args, slots=slots)
-    return out, jnp.any(carried.count > 0)
+    return out, carried.count > 0
 
 
-def test_free_flight_shortcut_changes_no_number():
-    states = _states()
+@pytest.fixture(scope="module")
+def six_slots(states):
+    """The full six-slot island of every state, and which slots have contact points `[n, 6]`."""
     full, touching = jax.jit(jax.vmap(lambda s: _island(s, solver.CONTACT_ORDER)))(states)
-    branched, _ = jax.jit(jax.vmap(_island))(states)  # joints only for the agents without contact points
-    touching = np.asarray(touching)
-    assert 0 < touching.sum() < len(touching), "need agents both with and without contact points"
+    return full, np.asarray(touching)
+
+
+@pytest.mark.parametrize("legs_path", [False, True], ids=["six-slot island in contact", "one slot per leg"])
+def test_shortcuts_change_no_number(states, six_slots, legs_path, monkeypatch):
+    if legs_path:  # the test's batch is small: let its contact buffers take the two-slot path too
+        monkeypatch.setattr(solver, "FULL_ISLAND_BELOW", 0)
+    full, t = six_slots
+    branched, _ = jax.jit(jax.vmap(_island))(states)
+    irregular = t[:, 0] | t[:, 1] | (t[:, 2] & t[:, 3]) | (t[:, 4] & t[:, 5])
+    assert 0 < t.any(-1).sum() < len(t), "need agents both with and without contact points"
+    assert irregular.any(), "need agents on the six-slot path (hull contact, or a leg on two edges)"
+    assert (~irregular & (t[:, 4] | t[:, 2])).any(), "need agents whose leg slot is moved to the leg's first slot"
     for a, b in zip(jax.tree.leaves(full), jax.tree.leaves(branched)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -35,6 +35,17 @@ def test_batched_equals_cond_per_agent(width):
     assert not np.isnan(np.asarray(out["y"])).any()
 
 
+@pytest.mark.parametrize("size, passes", [(8, "expensive only"), (37, "cheap, then buffers")])
+def test_below_runs_expensive_on_every_lane_of_a_small_batch(size, passes):
+    """With `below`, a batch of fewer lanes runs `expensive` alone: for functions that agree where it is not
+    needed, the result is the same either way; here they do not, which shows which ran."""
+    x = jnp.linspace(0.0, 1.0, size)
+    out = jax.jit(jax.vmap(lambda xi: sparse.branch(xi >= 0.5, lambda o: jnp.abs(o), lambda o: -o, xi, width=4,
+                                                    below=16)))(x)
+    want = np.abs(np.asarray(x)) if passes == "expensive only" else np.where(np.asarray(x) >= 0.5, x, -np.asarray(x))
+    np.testing.assert_array_equal(out, want)
+
+
 @pytest.mark.parametrize("needed", [True, False])
 def test_all_or_none_needed(needed):
     x = jnp.linspace(0.6, 1.0, 10)

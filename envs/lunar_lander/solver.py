@@ -24,6 +24,11 @@ from envs.lunar_lander.contacts import Contacts
 # legs[0]; within a body the newest contact first, approximated here by the higher edge index first.
 CONTACT_ORDER = (5, 4, 1, 0, 3, 2)  # slot = 2 * body + j, j = 0 for edge k, 1 for edge k + 1
 JOINT_ORDER = (1, 0)
+# Buffers of agents in contact smaller than this solve all six slots, in one pass: a pass of the two-slot path
+# plus one of 32 agents with all six (some agent of a buffer usually needs it) cost more there. Measured, island
+# solve of a trained population's contact states, 32 / 128 / 512 / 1024 agents: six slots 3.9 / 6.9 / 21.4 /
+# 29.4 ms, two slots 2.8 / 4.1 / 11.6 / 17.5 ms.
+FULL_ISLAND_BELOW = 256
 
 
 def _vel(b: Body):
@@ -36,23 +41,58 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
     N m act on the hull. Returns (bodies, contacts, joint_impulses, position_solved).
 
     A contact slot without manifold points is inert (zero masses: every impulse it computes is zero), so an agent
-    with no contact point solves its two joints only; batched, the others are solved in buffers of lanes
-    (`envs.sparse.branch`), because most agents are in free flight most of the time. Buffers of half the batch:
-    measured on the GA's evaluation of random agents (256 lanes per device), 15% faster than quarters.
+    solves only the slots that have points, in island order, and gets the numbers of the full six-slot island.
+    Batched (`envs.sparse.branch`), every agent solves its two joints only; the agents with contact points are
+    then solved again in buffers of half the batch (measured on the GA's evaluation of random agents, 256 lanes
+    per device: 15% faster than quarters), each with one slot per leg (`_one_slot_per_leg`), which is what 97-99%
+    of them have (a trained population's states, ad hoc); the rest, with a hull contact or a leg on two edges,
+    solve all six slots in buffers of 32 (in buffers under `FULL_ISLAND_BELOW` agents, all of them do).
     `airborne` (static): no contact point anywhere, so only the joints-only island is compiled.
     """
     operands = (bodies, manifolds, contacts, joint_impulses, force, torque, gravity, velocity_iterations,
                 position_iterations)
     if airborne:
         return island(*operands, slots=())
-    return sparse.branch(jnp.any(contacts.count > 0), lambda ops: island(*ops, slots=CONTACT_ORDER),
-                         lambda ops: island(*ops, slots=()), operands, width=0.5)
+    return sparse.branch(jnp.any(contacts.count > 0), _touching, lambda ops: island(*ops, slots=()), operands,
+                         width=0.5)
+
+
+def _touching(operands):
+    """`solve` for an agent with contact points."""
+    contacts = operands[2]
+    touching = contacts.count > 0
+    irregular = touching[0] | touching[1] | (touching[2] & touching[3]) | (touching[4] & touching[5])
+    return sparse.branch(irregular, lambda ops: island(*ops, slots=CONTACT_ORDER), _one_slot_per_leg, operands,
+                         width=32, below=FULL_ISLAND_BELOW)
+
+
+def _one_slot_per_leg(operands):
+    """`solve` for an agent whose contact points all lie in at most one slot per leg: each leg's slot is moved to
+    the leg's first slot in island order (5 for legs[1], 3 for legs[0]), and only those two are solved."""
+    bodies, manifolds, contacts, *rest = operands
+    swap = [(5, 4, contacts.count[4] > 0), (3, 2, contacts.count[2] > 0)]
+    bodies, solved_contacts, joints, solved = island(bodies, _exchange(manifolds, swap), _exchange(contacts, swap),
+                                                     *rest, slots=(5, 3))
+    return bodies, _exchange(solved_contacts, swap), joints, solved
+
+
+def _exchange(slots, swaps):
+    """Per-slot data (a list of 6 pytrees, or a pytree of `[6]` arrays) with slots i and j exchanged where `flag`,
+    for each (i, j, flag) of `swaps`."""
+    if not isinstance(slots, list):
+        return jax.tree.map(lambda *x: jnp.stack(x), *_exchange([jax.tree.map(lambda x: x[s], slots)
+                                                                 for s in range(6)], swaps))
+    slots = list(slots)
+    for i, j, flag in swaps:
+        slots[i], slots[j] = (jax.tree.map(lambda a, b: jnp.where(flag, a, b), slots[j], slots[i]),
+                              jax.tree.map(lambda a, b: jnp.where(flag, a, b), slots[i], slots[j]))
+    return slots
 
 
 def island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
            velocity_iterations, position_iterations, slots):
-    """`solve` for every agent alike, with the contact `slots` given (static, in island order): `solve` passes
-    all of `CONTACT_ORDER`, or none for the agents without contact points. Slots left out keep their carried
+    """`solve` for every agent alike, with the contact `slots` given (static, in island order; slot s is on body
+    s // 2): `solve` passes all of `CONTACT_ORDER`, one slot per leg, or none. Slots left out keep their carried
     impulses."""
     bodies = _apply_forces(bodies, force, torque, gravity)
     vel, cons, imps, jcons, jimps = _warm_start(bodies, manifolds, contacts, joint_impulses, slots)
