@@ -16,7 +16,10 @@ def lane_step(env: Env, skip_done: bool):
 
     One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
     whole buffer. With `skip_done`, a finished lane keeps its observation and state and costs nothing: running
-    lanes are stepped in buffers of a quarter of the lanes (`envs.sparse.branch`).
+    lanes are stepped in buffers of half the lanes (`envs.sparse.branch`). Halves, not quarters: the LunarLander
+    queue keeps nearly every lane running until it drains, and each buffer pays the step's fixed cost again
+    (`benchmarks/bench_lunar_lander_lanes.py`, trained population: 62k against 50k real env-steps/s at 256
+    lanes per device, the same at 2048; whole lanes: slower at 2048).
     """
 
     def live(ops):
@@ -30,7 +33,7 @@ def lane_step(env: Env, skip_done: bool):
 
     def one(key, state, action, obs, done, params):
         ops = (key, state, action, obs, params)
-        return sparse.branch(~done, live, frozen, ops, width=0.25) if skip_done else live(ops)
+        return sparse.branch(~done, live, frozen, ops, width=0.5) if skip_done else live(ops)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
 
