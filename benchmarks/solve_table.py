@@ -1,9 +1,12 @@
 """The README's results table: `evojax-rl run ENV --seed S` then `evojax-rl eval RUN --gym --episodes 100`.
 
 Runs the real CLI in subprocesses (as users run it) for every env x seed (and the `paper` preset), and prints a
-markdown table of Gymnasium scores and wall-clock times (the run command's, compilation included).
+markdown table of Gymnasium scores, env steps and times (compile + run from `summary.json`, and the run command's
+wall-clock, compilation included). `--cold` gives every run an empty compile cache folder of its own, so each
+pays the whole compilation, as on a new machine; otherwise runs share the user's cache.
 
     python benchmarks/solve_table.py [--envs CartPole-v1 MountainCar-v0] [--seeds 0 1 2 3 4] [--out runs/table]
+                                     [--presets tuned paper] [--cold]
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import argparse
 import json
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,20 +33,28 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--presets", nargs="+", default=["tuned", "paper"])
     parser.add_argument("--out", type=Path, default=Path("runs/table"))
+    parser.add_argument("--cold", action="store_true", help="an empty compile cache folder for every run")
     args = parser.parse_args()
-    print("| env | preset | seed | Gymnasium mean ± std (100 episodes) | JAX mean | generations | wall-clock s |")
-    print("|---|---|---:|---:|---:|---:|---:|")
+    print("| env | preset | seed | Gymnasium mean ± std (100 episodes) | JAX mean | generations (stop) | "
+          "env steps (rate) | compile (cache) + run s | whole command s |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.envs:
         for preset in args.presets:
             for seed in args.seeds:
                 out = args.out / f"{env_id}-{preset}-{seed}"
-                start = time.perf_counter()
-                _cli("run", env_id, "--preset", preset, "--seed", str(seed), "--out", str(out), "--force", "--quiet")
-                wall = time.perf_counter() - start
+                with tempfile.TemporaryDirectory(prefix="evojax-rl-cold-cache-") as cold:
+                    cache = ["--compile-cache", cold] if args.cold else []
+                    start = time.perf_counter()
+                    _cli("run", env_id, "--preset", preset, "--seed", str(seed), "--out", str(out), "--force",
+                         "--quiet", *cache)
+                    wall = time.perf_counter() - start
                 result = json.loads(_cli("eval", str(out), "--gym", "--episodes", "100", "--json"))
-                summary = json.loads((out / "summary.json").read_text())
+                run = json.loads((out / "summary.json").read_text())
                 print(f"| {env_id} | {preset} | {seed} | {result['mean_return']:.2f} ± {result['std_return']:.2f} | "
-                      f"{result['jax']['mean_return']:.2f} | {summary['generations_run']} | {wall:.0f} |", flush=True)
+                      f"{result['jax']['mean_return']:.2f} | {run['generations_run']} ({run['stop_reason']}) | "
+                      f"{run['env_steps'] / 1e6:.1f}M ({run['env_steps_per_s'] / 1e3:.1f}k/s) | "
+                      f"{run['compile_s']:.0f} ({run['compile_cache']}) + {run['run_s']:.0f} | {wall:.0f} |",
+                      flush=True)
 
 
 if __name__ == "__main__":
