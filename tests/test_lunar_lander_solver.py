@@ -31,23 +31,23 @@ def _island(state, slots=None):
     joints = tuple(tuple(state.joint_impulse[k, i] for i in range(4)) for k in range(2))
     args = (bodies, manifolds, carried, joints, (0.0, 0.0), 0.0, -10.0, 180, 60)
     out = solver.solve(*args) if slots is None else solver.island(*args, slots=slots)
-    return out, carried.count > 0
+    return out, carried.count
 
 
 @pytest.fixture(scope="module")
 def six_slots(states):
-    """The full six-slot island of every state, and which slots have contact points `[n, 6]`."""
-    full, touching = jax.jit(jax.vmap(lambda s: _island(s, solver.CONTACT_ORDER)))(states)
-    return full, np.asarray(touching)
+    """The full six-slot island of every state, and the points in each of its contact slots `[n, 6]`."""
+    full, count = jax.jit(jax.vmap(lambda s: _island(s, solver.CONTACT_ORDER)))(states)
+    return full, np.asarray(count)
 
 
 @pytest.mark.parametrize("legs_path", [False, True], ids=["six-slot island in contact", "one slot per leg"])
 def test_shortcuts_change_no_number(states, six_slots, legs_path, monkeypatch):
     if legs_path:  # the test's batch is small: let its contact buffers take the two-slot path too
         monkeypatch.setattr(solver, "FULL_ISLAND_BELOW", 0)
-    full, t = six_slots
+    full, count = six_slots
     branched, _ = jax.jit(jax.vmap(_island))(states)
-    irregular = t[:, 0] | t[:, 1] | (t[:, 2] & t[:, 3]) | (t[:, 4] & t[:, 5])
+    t, irregular = count > 0, np.asarray(solver.needs_six_slots(count))
     assert 0 < t.any(-1).sum() < len(t), "need agents both with and without contact points"
     assert irregular.any(), "need agents on the six-slot path (hull contact, or a leg on two edges)"
     assert (~irregular & (t[:, 4] | t[:, 2])).any(), "need agents whose leg slot is moved to the leg's first slot"

@@ -57,13 +57,17 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
                          width=0.5)
 
 
+def needs_six_slots(count) -> jax.Array:
+    """Whether an agent's contact slots (`count` `[6]` int32, points per slot) leave the two-slot path: a hull
+    slot with points, or a leg with points in both of its slots."""
+    t = count > 0
+    return t[..., 0] | t[..., 1] | (t[..., 2] & t[..., 3]) | (t[..., 4] & t[..., 5])
+
+
 def _touching(operands):
     """`solve` for an agent with contact points."""
-    contacts = operands[2]
-    touching = contacts.count > 0
-    irregular = touching[0] | touching[1] | (touching[2] & touching[3]) | (touching[4] & touching[5])
-    return sparse.branch(irregular, lambda ops: island(*ops, slots=CONTACT_ORDER), _one_slot_per_leg, operands,
-                         width=32, below=FULL_ISLAND_BELOW)
+    return sparse.branch(needs_six_slots(operands[2].count), lambda ops: island(*ops, slots=CONTACT_ORDER),
+                         _one_slot_per_leg, operands, width=32, below=FULL_ISLAND_BELOW)
 
 
 def _one_slot_per_leg(operands):
@@ -71,22 +75,23 @@ def _one_slot_per_leg(operands):
     the leg's first slot in island order (5 for legs[1], 3 for legs[0]), and only those two are solved."""
     bodies, manifolds, contacts, *rest = operands
     swap = [(5, 4, contacts.count[4] > 0), (3, 2, contacts.count[2] > 0)]
-    bodies, solved_contacts, joints, solved = island(bodies, _exchange(manifolds, swap), _exchange(contacts, swap),
-                                                     *rest, slots=(5, 3))
-    return bodies, _exchange(solved_contacts, swap), joints, solved
+    bodies, solved_contacts, joints, solved = island(bodies, _exchange(manifolds, swap),
+                                                     _exchange_fields(contacts, swap), *rest, slots=(5, 3))
+    return bodies, _exchange_fields(solved_contacts, swap), joints, solved
 
 
-def _exchange(slots, swaps):
-    """Per-slot data (a list of 6 pytrees, or a pytree of `[6]` arrays) with slots i and j exchanged where `flag`,
-    for each (i, j, flag) of `swaps`."""
-    if not isinstance(slots, list):
-        return jax.tree.map(lambda *x: jnp.stack(x), *_exchange([jax.tree.map(lambda x: x[s], slots)
-                                                                 for s in range(6)], swaps))
+def _exchange(slots: list, swaps):
+    """The per-slot pytrees `slots` with slots i and j exchanged where `flag`, for each (i, j, flag) of `swaps`."""
     slots = list(slots)
     for i, j, flag in swaps:
         slots[i], slots[j] = (jax.tree.map(lambda a, b: jnp.where(flag, a, b), slots[j], slots[i]),
                               jax.tree.map(lambda a, b: jnp.where(flag, a, b), slots[i], slots[j]))
     return slots
+
+
+def _exchange_fields(contacts: Contacts, swaps) -> Contacts:
+    """`_exchange` on each `[6]` field of `contacts`."""
+    return jax.tree.map(lambda x: jnp.stack(_exchange([x[s] for s in range(6)], swaps)), contacts)
 
 
 def island(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses, force, torque, gravity,
