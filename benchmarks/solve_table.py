@@ -17,6 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 
@@ -42,8 +43,9 @@ def main() -> None:
         for preset in args.presets:
             for seed in args.seeds:
                 out = args.out / f"{env_id}-{preset}-{seed}"
-                with tempfile.TemporaryDirectory(prefix="evojax-rl-cold-cache-") as cold:
-                    cache = ["--compile-cache", cold] if args.cold else []
+                cold = tempfile.TemporaryDirectory(prefix="evojax-rl-cold-cache-") if args.cold else nullcontext()
+                with cold as folder:
+                    cache = ["--compile-cache", folder] if folder else []
                     start = time.perf_counter()
                     _cli("run", env_id, "--preset", preset, "--seed", str(seed), "--out", str(out), "--force",
                          "--quiet", *cache)
