@@ -2,7 +2,8 @@
 
 Compiling LunarLander's generation step takes most of a minute; with the cache a later run of the same shapes
 skips XLA's compilation (a 2-generation LunarLander-v3 run: compile_s 62.6 s cold, 15.9 s with a hit, most of it
-tracing the program, which JAX needs for the cache key). The CLI turns it on by default; library users call
+tracing the program, which JAX needs for the cache key; `evojax_rl.program_store` keeps the traced programs in
+the same folder, so that a later run skips tracing too). The CLI turns it on by default; library users call
 `enable()` themselves (or set JAX's own `jax_compilation_cache_dir`).
 
 Where the cache lives, first match wins:
@@ -31,6 +32,7 @@ ENV_VAR = "EVOJAX_RL_COMPILE_CACHE"
 OFF = "off"
 _HIT = "/jax/compilation_cache/cache_hits"
 _REQUEST = "/jax/compilation_cache/compile_requests_use_cache"
+_warned: list[str] = []
 
 
 def location(setting: Optional[str] = None) -> Optional[Path]:
@@ -113,23 +115,26 @@ def watch() -> Iterator[CacheUse]:
         jax.monitoring.unregister_event_listener(listen)
 
 
+def warn_once(reason: str) -> None:
+    """The one warning line a run gives for an unusable cache (the first `reason` said; later ones are not)."""
+    if not _warned:
+        _warned.append(reason)
+        print(f"evojax-rl: warning: the compile cache could not be used ({reason}); compiling afresh",
+              file=sys.stderr)
+
+
 def _fold_cache_warnings() -> None:
     """Shows JAX's cache warnings (one per program that found a corrupt entry or failed to write one) as a single
-    line, the first one's reason; every other warning is shown as before."""
+    line (`warn_once`, the first one's reason); every other warning is shown as before."""
     show = warnings.showwarning
     if getattr(show, "folds_cache_warnings", False):  # enable() called again: one folding hook is enough
         return
-    said = []
 
     def show_folded(message, category, filename, lineno, file=None, line=None):
         text = str(message)
         if "persistent compilation cache" not in text:
             return show(message, category, filename, lineno, file, line)
-        if not said:
-            said.append(text)
-            reason = text.split("': ", 1)[-1][:200]
-            print(f"evojax-rl: warning: the compile cache could not be used ({reason}); compiling afresh",
-                  file=sys.stderr)
+        warn_once(text.split("': ", 1)[-1][:200])
 
     show_folded.folds_cache_warnings = True
     warnings.showwarning = show_folded

@@ -19,12 +19,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from evojax_rl import episode_queue
+from evojax_rl import episode_queue, program_store
 from evojax_rl.evaluation import EvalConfig, Task, horizon
 from evojax_rl.ga import GAConfig, GAParams, GAState
 from evojax_rl.generation import finish, generation_step, split_key
 from evojax_rl.rollout import episode_returns, returns_chunk, rollout_stats
-from evojax_rl.sharding import POP_AXIS, pad_rows, place, replicated, state_shardings, to_host
+from evojax_rl.sharding import POP_AXIS, pad_rows, place, state_shardings, to_host
 
 
 def compile_concurrently(*lowered):
@@ -37,6 +37,22 @@ def compile_concurrently(*lowered):
     """
     with concurrent.futures.ThreadPoolExecutor(max_workers=len(lowered)) as pool:
         return list(pool.map(lambda program: program.compile(), lowered))
+
+
+def _closed_over(config: GAConfig, evaluation: EvalConfig, task: Task, candidates: int, episodes: int):
+    """What a run's programs read besides their arguments, for `program_store`'s key: None when the task is not
+    a registered env's (a Brax task, a caller's own env or shaping hook), whose code the key cannot name."""
+    import envs
+
+    env = task.env
+    try:
+        registered = task.shaping is None and not env.env_id.startswith("brax:") and env == envs.make(env.env_id)
+    except ValueError:
+        registered = False
+    if not registered:
+        return None
+    env_params = env.default_params if task.env_params is None else task.env_params
+    return (config, evaluation, env.env_id, env_params, repr(task.mesh), candidates, episodes)
 
 
 class Fused:
@@ -52,17 +68,23 @@ class Fused:
                                    chunk=evaluation.chunk, skip_done=evaluation.skip_done, refill=evaluation.refill,
                                    mesh=task.mesh)
 
+        shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
         if task.mesh is None:
-            step = jax.jit(run_step)
+            step_shardings = returns_shardings = {}
         else:
+            # Shardings as pytree prefixes (the metrics' one for all of them), so that no program is traced just
+            # to learn its output's structure; the champion's named too, so that the program lowered from a
+            # stored one (`program_store`) runs on the mesh.
             shardings = state_shardings(state, config.pop_size, task.mesh)
             state = place(state, shardings)
-            metrics = jax.eval_shape(run_step, state, params)[1]
-            step = jax.jit(run_step, in_shardings=(shardings, replicated(params, task.mesh)),
-                           out_shardings=(shardings, replicated(metrics, task.mesh)))
+            every = NamedSharding(task.mesh, PartitionSpec())
+            step_shardings = dict(in_shardings=(shardings, every), out_shardings=(shardings, every))
+            returns_shardings = dict(in_shardings=(every, every))
         self.state = state
-        shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
-        self._lowered = (step.lower(state, params), jax.jit(run_returns).lower(jax.random.key(0), shape))
+        closed_over = _closed_over(config, evaluation, task, candidates, episodes)
+        self._lowered = (program_store.lower("fused-step", run_step, (state, params), closed_over, **step_shardings),
+                         program_store.lower("fused-returns", run_returns, (jax.random.key(0), shape), closed_over,
+                                             **returns_shardings))
 
     def compile(self) -> None:
         """Compiles both programs, side by side."""
@@ -110,7 +132,7 @@ class Queued:
 
         if task.mesh is None:
             self.split = None
-            jitted = [jax.jit(f) for f in (prepare, evaluate, tell)]
+            shardings = [{}, {}, {}, {}]
         else:
             # Shardings as pytree prefixes: one sharding for every leaf below it, so no program is traced just
             # to learn its output's structure (tracing the env step is most of a warm start).
@@ -118,17 +140,23 @@ class Queued:
             every = NamedSharding(task.mesh, PartitionSpec())
             on_state = state_shardings(state, config.pop_size, task.mesh)
             state = place(state, on_state)
-            jitted = [jax.jit(prepare, in_shardings=(on_state,), out_shardings=(on_state, self.split, every)),
-                      jax.jit(evaluate, in_shardings=(self.split, self.split, every), out_shardings=self.split),
-                      jax.jit(tell, in_shardings=(on_state, self.split, self.split, every),
-                              out_shardings=(on_state, every))]
+            shardings = [dict(in_shardings=(on_state,), out_shardings=(on_state, self.split, every)),
+                         dict(in_shardings=(self.split, self.split, every), out_shardings=self.split),
+                         dict(in_shardings=(on_state, self.split, self.split, every), out_shardings=(on_state, every)),
+                         # Outputs on the mesh already: `returns` then re-lays them out on the same devices.
+                         dict(out_shardings=(every, self.split))]
         self.state = state
-        prepared = jitted[0].lower(state)
+        closed_over = _closed_over(config, evaluation, task, candidates, episodes)
+        prepared = program_store.lower("queued-prepare", prepare, (state,), closed_over, **shardings[0])
         _, queue, step_cap = prepared.out_info
-        evaluated = jitted[1].lower(queue, state.population, step_cap)
+        evaluated = program_store.lower("queued-evaluate", evaluate, (queue, state.population, step_cap),
+                                        closed_over, **shardings[1])
+        told = program_store.lower("queued-tell", tell, (state, *evaluated.out_info, params), closed_over,
+                                   **shardings[2])
         candidates_shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
-        self._lowered = (prepared, evaluated, jitted[2].lower(state, *evaluated.out_info, params),
-                         jax.jit(self._champion_inputs).lower(jax.random.key(0), candidates_shape))
+        self._lowered = (prepared, evaluated, told,
+                         program_store.lower("queued-champion-inputs", self._champion_inputs,
+                                             (jax.random.key(0), candidates_shape), closed_over, **shardings[3]))
 
     def _champion_inputs(self, key, genomes):
         """The queues of `returns`' calls (leaves `[calls, devices * capacity]`) and the genome table they index

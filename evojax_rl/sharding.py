@@ -56,11 +56,6 @@ def state_shardings(state, pop_size: int, mesh: Mesh):
     return jax.tree.map(lambda x: split if x.ndim and x.shape[0] == pop_size else replicated, state)
 
 
-def replicated(tree, mesh: Mesh):
-    """The replicated sharding for every leaf of `tree`."""
-    return jax.tree.map(lambda _: NamedSharding(mesh, PartitionSpec()), tree)
-
-
 def _identity(tree):
     return tree
 

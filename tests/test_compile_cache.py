@@ -1,5 +1,6 @@
 """The persistent compilation cache: where it lives, that it can be moved and disabled, that a hit gives the cold
-run's results bit for bit, and that a bad cache folder costs one warning line, never a run."""
+run's results bit for bit, and that a bad cache folder (compiled entries and stored traced programs) costs one
+warning line, never a run."""
 
 import json
 import os
@@ -9,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evojax_rl import compile_cache
+from evojax_rl import compile_cache, program_store
 
 SMALL = ["CartPole-v1", "--pop", "64", "--generations", "3", "--set", "policy.hidden=[8]", "--set",
          "termination.target=1000", "--quiet"]
@@ -56,12 +57,13 @@ def test_moved_cache_hits_with_identical_results_and_survives_corruption(tmp_pat
     _, cold = _run(tmp_path / "cold", "--compile-cache", str(cache))
     assert cold["compile_cache"] == "miss" and cold["compile_cache_dir"] == str(cache)
     assert _entries(cache), "the cold run wrote no cache entry"
+    assert _entries(cache / program_store.FOLDER), "the cold run stored no traced program"
 
     proc, warm = _run(tmp_path / "warm", "--compile-cache", str(cache))
     assert warm["compile_cache"] == "hit" and not _warnings(proc.stderr)
     assert _same_run(tmp_path / "cold", tmp_path / "warm")
 
-    for entry in _entries(cache):
+    for entry in _entries(cache) + _entries(cache / program_store.FOLDER):
         entry.write_bytes(b"not a compiled program")
     proc, recovered = _run(tmp_path / "corrupt", "--compile-cache", str(cache))
     assert len(_warnings(proc.stderr)) == 1, proc.stderr

@@ -14,6 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # distribution -> module, where they differ
 IMPORT_NAMES = {"tomli-w": "tomli_w", "tensorboardx": "tensorboardX", "pyyaml": "yaml"}
 FIRST_PARTY = {"evojax_rl", "envs"}
+# declared for a library we import, which imports them only when a feature of it is used
+USED_THROUGH = {"flatbuffers": "jax.export's serialization (evojax_rl.program_store)"}
 
 
 def _imported(package: str) -> set[str]:
@@ -47,5 +49,7 @@ def test_runtime_dependencies_are_what_the_runtime_code_imports():
     # tomli is imported only on Python < 3.11 (tomllib before), and declared with that marker.
     assert "python_version<'3.11'" in declared.pop("tomli").replace(" ", "")
     imported.discard("tomli")
+    for name in USED_THROUGH:
+        declared.pop(name)
     assert set(declared) == imported, f"declared but unused: {set(declared) - imported}; " \
                                       f"imported but undeclared: {imported - set(declared)}"

@@ -101,7 +101,7 @@ def test_readme_lists_exactly_the_declared_settings():
 LAYERS = [
     {"envs"},
     {"evojax_rl.schema", "evojax_rl.policy", "evojax_rl.schedules", "evojax_rl.sharding", "evojax_rl.compile_cache",
-     "evojax_rl.hosts", "evojax_rl.machine"},
+     "evojax_rl.program_store", "evojax_rl.hosts", "evojax_rl.machine"},
     {"evojax_rl.operators", "evojax_rl.fitness"},
     {"evojax_rl.ga"},
     {"evojax_rl.lanes", "evojax_rl.episode_queue", "evojax_rl.rollout", "evojax_rl.evaluation"},
