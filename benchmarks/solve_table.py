@@ -3,10 +3,12 @@
 Runs the real CLI in subprocesses (as users run it) for every env x seed (and the `paper` preset), and prints a
 markdown table of Gymnasium scores, env steps and times (compile + run from `summary.json`, and the run command's
 wall-clock, compilation included). `--cold` gives every run an empty compile cache folder of its own, so each
-pays the whole compilation, as on a new machine; otherwise runs share the user's cache.
+pays the whole compilation, as on a new machine; `--warm` gives each env and preset a cache folder of its own that
+a one-generation run of the preset (`--time-budget`, not in the table) fills first, so every seed starts as on a
+machine that ran the preset before; otherwise runs share the user's cache.
 
     python benchmarks/solve_table.py [--envs CartPole-v1 MountainCar-v0] [--seeds 0 1 2 3 4] [--out runs/table]
-                                     [--presets tuned paper] [--cold]
+                                     [--presets tuned paper] [--cold | --warm]
 """
 
 from __future__ import annotations
@@ -34,29 +36,42 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--presets", nargs="+", default=["tuned", "paper"])
     parser.add_argument("--out", type=Path, default=Path("runs/table"))
-    parser.add_argument("--cold", action="store_true", help="an empty compile cache folder for every run")
+    cache_mode = parser.add_mutually_exclusive_group()
+    cache_mode.add_argument("--cold", action="store_true", help="an empty compile cache folder for every run")
+    cache_mode.add_argument("--warm", action="store_true",
+                            help="a compile cache folder per env and preset, filled before its first seed")
     args = parser.parse_args()
     print("| env | preset | seed | Gymnasium mean ± std (100 episodes) | JAX mean | generations (stop) | "
           "env steps (rate) | compile (cache) + run s | whole command s |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.envs:
         for preset in args.presets:
-            for seed in args.seeds:
-                out = args.out / f"{env_id}-{preset}-{seed}"
-                cold = tempfile.TemporaryDirectory(prefix="evojax-rl-cold-cache-") if args.cold else nullcontext()
-                with cold as folder:
-                    cache = ["--compile-cache", folder] if folder else []
-                    start = time.perf_counter()
-                    _cli("run", env_id, "--preset", preset, "--seed", str(seed), "--out", str(out), "--force",
-                         "--quiet", *cache)
-                    wall = time.perf_counter() - start
-                result = json.loads(_cli("eval", str(out), "--gym", "--episodes", "100", "--json"))
-                run = json.loads((out / "summary.json").read_text())
-                print(f"| {env_id} | {preset} | {seed} | {result['mean_return']:.2f} ± {result['std_return']:.2f} | "
-                      f"{result['jax']['mean_return']:.2f} | {run['generations_run']} ({run['stop_reason']}) | "
-                      f"{run['env_steps'] / 1e6:.1f}M ({run['env_steps_per_s'] / 1e3:.1f}k/s) | "
-                      f"{run['compile_s']:.0f} ({run['compile_cache']}) + {run['run_s']:.0f} | {wall:.0f} |",
-                      flush=True)
+            warm = tempfile.TemporaryDirectory(prefix="evojax-rl-warm-cache-") if args.warm else nullcontext()
+            with warm as warm_folder:
+                if warm_folder:  # the preset's programs, compiled and stored by a run stopped after a generation
+                    _cli("run", env_id, "--preset", preset, "--time-budget", "0.001", "--out",
+                         str(args.out / f"{env_id}-{preset}-warm-up"), "--force", "--quiet",
+                         "--compile-cache", warm_folder)
+                for seed in args.seeds:
+                    _table_row(args, env_id, preset, seed, warm_folder)
+
+
+def _table_row(args, env_id: str, preset: str, seed: int, warm_folder) -> None:
+    """Runs, evaluates and prints one seed's row; `warm_folder`: the compile cache folder it shares, if any."""
+    out = args.out / f"{env_id}-{preset}-{seed}"
+    cold = tempfile.TemporaryDirectory(prefix="evojax-rl-cold-cache-") if args.cold else nullcontext(warm_folder)
+    with cold as folder:
+        cache = ["--compile-cache", folder] if folder else []
+        start = time.perf_counter()
+        _cli("run", env_id, "--preset", preset, "--seed", str(seed), "--out", str(out), "--force", "--quiet",
+             *cache)
+        wall = time.perf_counter() - start
+    result = json.loads(_cli("eval", str(out), "--gym", "--episodes", "100", "--json"))
+    run = json.loads((out / "summary.json").read_text())
+    print(f"| {env_id} | {preset} | {seed} | {result['mean_return']:.2f} ± {result['std_return']:.2f} | "
+          f"{result['jax']['mean_return']:.2f} | {run['generations_run']} ({run['stop_reason']}) | "
+          f"{run['env_steps'] / 1e6:.1f}M ({run['env_steps_per_s'] / 1e3:.1f}k/s) | "
+          f"{run['compile_s']:.0f} ({run['compile_cache']}) + {run['run_s']:.0f} | {wall:.0f} |", flush=True)
 
 
 if __name__ == "__main__":
