@@ -131,20 +131,18 @@ class Queued:
             return finish(s, stats, config, p, task)
 
         if task.mesh is None:
-            self.split = None
             shardings = [{}, {}, {}, {}]
         else:
             # Shardings as pytree prefixes: one sharding for every leaf below it, so no program is traced just
             # to learn its output's structure (tracing the env step is most of a warm start).
-            self.split = NamedSharding(task.mesh, PartitionSpec(POP_AXIS))
+            split = NamedSharding(task.mesh, PartitionSpec(POP_AXIS))
             every = NamedSharding(task.mesh, PartitionSpec())
             on_state = state_shardings(state, config.pop_size, task.mesh)
             state = place(state, on_state)
-            shardings = [dict(in_shardings=(on_state,), out_shardings=(on_state, self.split, every)),
-                         dict(in_shardings=(self.split, self.split, every), out_shardings=self.split),
-                         dict(in_shardings=(on_state, self.split, self.split, every), out_shardings=(on_state, every)),
-                         # Outputs on the mesh already: `returns` then re-lays them out on the same devices.
-                         dict(out_shardings=(every, self.split))]
+            shardings = [dict(in_shardings=(on_state,), out_shardings=(on_state, split, every)),
+                         dict(in_shardings=(split, split, every), out_shardings=split),
+                         dict(in_shardings=(on_state, split, split, every), out_shardings=(on_state, every)),
+                         dict(out_shardings=split)]
         self.state = state
         closed_over = _closed_over(config, evaluation, task, candidates, episodes)
         prepared = program_store.lower("queued-prepare", prepare, (state,), closed_over, **shardings[0])
@@ -158,27 +156,34 @@ class Queued:
                          program_store.lower("queued-champion-inputs", self._champion_inputs,
                                              (jax.random.key(0), candidates_shape), closed_over, **shardings[3]))
 
+    def _calls(self, n: int):
+        """How `returns` plays the episodes of `n` genomes, `capacity` per device and call: (genomes per device,
+        episodes per device, each call's first episode `[calls]`, each call's episodes played per device
+        `[calls]`)."""
+        per_device = -(-n // self.devices)
+        items = per_device * self.episodes
+        starts = np.arange(0, items, self.capacity)
+        return per_device, items, starts, np.minimum(self.capacity, items - starts)
+
     def _champion_inputs(self, key, genomes):
-        """The queues of `returns`' calls (leaves `[calls, devices * capacity]`) and the genome table they index
-        (`[pop, D]`: each device's candidates in the first rows of its share)."""
+        """The queue of each of `returns`' calls (a tuple; leaves `[devices * capacity]`) and the genome table they
+        index (`[pop, D]`: each device's candidates in the first rows of its share)."""
         devices, capacity = self.devices, self.capacity
         padded, _ = pad_rows(genomes, devices)
-        per_device = padded.shape[0] // devices
+        per_device, items, starts, counts = self._calls(genomes.shape[0])
         chunk = returns_chunk(self.evaluation.chunk, self.episodes)
         queue = episode_queue.population_queue(key, padded.shape[0], self.episodes, chunk, True, devices)
         rows = self.config.pop_size // devices
         table = jnp.zeros((devices, rows, padded.shape[1]), jnp.float32)
         table = table.at[:, :per_device].set(padded.reshape(devices, per_device, -1)).reshape(-1, padded.shape[1])
-        items = per_device * self.episodes
-        starts = np.arange(0, items, capacity)
         # Call c plays items starts[c] .. + capacity of each device (past the end: copies of the first, not played).
         offsets = starts[:, None] + np.arange(capacity)[None]
         take = np.where(offsets < items, offsets, 0)[:, None, :] + (np.arange(devices) * items)[None, :, None]
         take = take.reshape(len(starts), devices * capacity)
-        count = np.minimum(capacity, items - starts)
-        calls = episode_queue.Queue(agent=queue.agent[take], reset_key=queue.reset_key[take],
-                                    step_key=queue.step_key[take], lane=queue.lane[take],
-                                    count=jnp.asarray(np.repeat(count[:, None], devices, 1), jnp.int32))
+        calls = tuple(episode_queue.Queue(agent=queue.agent[t], reset_key=queue.reset_key[t],
+                                          step_key=queue.step_key[t], lane=queue.lane[t],
+                                          count=jnp.full((devices,), count, jnp.int32))
+                      for t, count in zip(take, counts))
         return calls, table
 
     def compile(self) -> None:
@@ -195,21 +200,16 @@ class Queued:
         """`[n, episodes]` returns of `genomes [n, D]` on the episodes `rollout.episode_returns` gives them, played
         by the generation's evaluation program, `capacity` episodes per device and call."""
         n = genomes.shape[0]
+        # The calls' queues come laid out for the evaluation program: no eager indexing or re-layout here, each
+        # of which would compile an op-by-op program on its first use in a process.
         calls, table = self._inputs(key, jnp.asarray(genomes))
-        table = self._place(table)
         step_cap = jnp.int32(self.task.env.time_limit)
         returns = []
-        for call in range(calls.agent.shape[0]):
-            queue = jax.tree.map(lambda x: x[call], calls)
-            sums, _ = self._evaluate(self._place(queue), table, step_cap)
-            count = int(queue.count[0])
+        for queue, count in zip(calls, self._calls(n)[3]):
+            sums, _ = self._evaluate(queue, table, step_cap)
             returns.append(to_host(sums["ret"]).reshape(self.devices, self.capacity)[:, :count])
         per_item = np.concatenate(returns, axis=1)  # [devices, items]: each device's candidates, one after another
         return per_item.reshape(-1, self.episodes)[:n]
-
-    def _place(self, tree):
-        """`tree`'s leaves split over the mesh by their first axis (as the evaluation program takes them)."""
-        return tree if self.split is None else place(tree, self.split)
 
 
 def for_run(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,
