@@ -375,7 +375,9 @@ def cmd_eval(args) -> int:
     import jax
     import numpy as np
 
-    from evojax_rl import compile_cache, settings
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    from evojax_rl import compile_cache, program_store, settings
     from evojax_rl.rollout import spread_returns
     from evojax_rl.sharding import mesh_over
 
@@ -383,11 +385,18 @@ def cmd_eval(args) -> int:
     tuned = settings.resolve(env_id)  # the env's tuned evaluation schedule: it changes no result, only the speed
     devices = min(len(jax.devices()), args.episodes)
     mesh = mesh_over(devices) if devices > 1 else None  # the episodes split over every device
-    run = jax.jit(lambda k, g: spread_returns(k, g, env, spec, args.episodes, chunk=tuned["eval.chunk"],
-                                              skip_done=tuned["eval.skip_done"], mesh=mesh))
+    chunk, skip_done = tuned["eval.chunk"], tuned["eval.skip_done"]
     print(f"evojax-rl: compiling and playing {args.episodes} episodes of the champion on {devices} device(s)",
           file=sys.stderr, flush=True)
-    jax_returns = np.asarray(run(jax.random.key(args.seed), jax.numpy.asarray(genome)))
+    inputs = (jax.random.key(args.seed), jax.numpy.asarray(genome))
+    closed_over = None if program_store.env_name(env) is None else (
+        env_id, spec, args.episodes, chunk, skip_done, repr(mesh))
+    placed = {} if mesh is None else {"in_shardings": NamedSharding(mesh, PartitionSpec())}
+    run = program_store.lower(
+        "eval-returns", lambda k, g: spread_returns(k, g, env, spec, args.episodes, chunk=chunk,
+                                                    skip_done=skip_done, mesh=mesh),
+        inputs, closed_over, **placed).compile()
+    jax_returns = np.asarray(run(*inputs))
     results = [{"env_id": env_id, "backend": "jax", "episodes": args.episodes,
                 "mean_return": float(jax_returns.mean()), "std_return": float(jax_returns.std())}]
     if args.gym:

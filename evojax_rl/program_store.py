@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib
 import os
 import pickle
 import tempfile
@@ -31,11 +30,13 @@ from typing import Any, Optional
 import jax
 import numpy as np
 
+import envs
 from evojax_rl import compile_cache
 
 FOLDER = "exported"
 SUFFIX = ".jaxexport"
-_SOURCES = ("evojax_rl", "envs")
+# the folders of the packages whose code a program runs: this one (evojax_rl) and envs
+_SOURCES = (Path(__file__).parent, Path(envs.__file__).parent)
 _TRACING_FLAGS = ("jax_enable_x64", "jax_threefry_partitionable", "jax_default_matmul_precision",
                   "jax_numpy_rank_promotion", "jax_numpy_dtype_promotion")
 
@@ -54,12 +55,21 @@ def folder() -> Optional[Path]:
 def source_digest() -> str:
     """SHA-256 of the `.py` files of the packages a program's code comes from (paths and contents)."""
     digest = hashlib.sha256()
-    for package in _SOURCES:
-        root = Path(importlib.import_module(package).__file__).parent
+    for root in _SOURCES:
         for path in sorted(root.rglob("*.py")):
             digest.update(str(path.relative_to(root.parent)).encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def env_name(env) -> Optional[str]:
+    """The id of `env` (an `envs.Env`) when `envs.make` builds it (so the key's source digest covers its code);
+    None for a Brax task (Brax's code is not in the digest) or an env of the caller's own."""
+    try:
+        registered = not env.env_id.startswith("brax:") and env == envs.make(env.env_id)
+    except ValueError:  # an id envs.make does not know
+        registered = False
+    return env.env_id if registered else None
 
 
 def _describe(leaf) -> str:

@@ -40,19 +40,13 @@ def compile_concurrently(*lowered):
 
 
 def _closed_over(config: GAConfig, evaluation: EvalConfig, task: Task, candidates: int, episodes: int):
-    """What a run's programs read besides their arguments, for `program_store`'s key: None when the task is not
-    a registered env's (a Brax task, a caller's own env or shaping hook), whose code the key cannot name."""
-    import envs
-
-    env = task.env
-    try:
-        registered = task.shaping is None and not env.env_id.startswith("brax:") and env == envs.make(env.env_id)
-    except ValueError:
-        registered = False
-    if not registered:
+    """What a run's programs read besides their arguments, for `program_store`'s key: None when the key cannot
+    name the task's code (`program_store.env_name`; a shaping hook)."""
+    env_id = program_store.env_name(task.env)
+    if env_id is None or task.shaping is not None:
         return None
-    env_params = env.default_params if task.env_params is None else task.env_params
-    return (config, evaluation, env.env_id, env_params, repr(task.mesh), candidates, episodes)
+    env_params = task.env.default_params if task.env_params is None else task.env_params
+    return (config, evaluation, env_id, env_params, repr(task.mesh), candidates, episodes)
 
 
 class Fused:

@@ -89,6 +89,7 @@ def test_tasks_the_key_cannot_name_are_traced_every_time():
     assert programs._closed_over(config, evaluation, Task(env), 8, 100) is not None
     own_env = dataclasses.replace(env, step=lambda *a: env.step(*a))
     shaped = Task(env, shaping=lambda obs, action, reward, done: reward)
+    assert program_store.env_name(env) == "CartPole-v1" and program_store.env_name(own_env) is None
     assert programs._closed_over(config, evaluation, Task(own_env), 8, 100) is None
     assert programs._closed_over(config, evaluation, shaped, 8, 100) is None
     assert jax.tree.leaves(programs._closed_over(config, evaluation, Task(env, env_params=env.default_params), 8,
