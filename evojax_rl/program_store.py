@@ -14,7 +14,8 @@ own function, anything whose repr holds a memory address, an env not from `envs.
 
 The store is the folder `exported/` inside JAX's persistent cache folder, on when that cache is on
 (`evojax_rl.compile_cache`). A stored file that cannot be read costs one warning line and a fresh trace; a folder
-that cannot be written costs nothing but the saving.
+that cannot be written costs nothing but the saving. A file is a pickle (the module's bytes and its output tree):
+like the compiled code in JAX's entries beside it, it runs as trusted code, so the folder must be the user's own.
 """
 
 from __future__ import annotations
