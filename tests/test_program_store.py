@@ -68,7 +68,7 @@ def test_unreadable_stored_program_costs_one_warning_and_a_fresh_trace(store, ca
     assert all(path.read_bytes() != b"not an exported program" for path in files), "not stored afresh"
 
 
-def test_key_names_every_input_of_the_trace():
+def test_key_names_every_input_of_the_trace(monkeypatch):
     config = settings.build(settings.resolve("CartPole-v1"), envs.make("CartPole-v1"))[0]
     args = (np.zeros((4, 3), np.float32),)
     base = program_store.key("p", (config, 1), args)
@@ -78,6 +78,9 @@ def test_key_names_every_input_of_the_trace():
               program_store.key("p", (config, 1), (np.zeros((4, 3), np.int32),)),
               program_store.key("p", (config, np.arange(3.0)), args),
               program_store.key("p", (config, np.arange(3.0) + 1), args)]
+    with monkeypatch.context() as patch:
+        patch.setattr(program_store, "source_digest", lambda: "the digest of edited code")
+        others.append(program_store.key("p", (config, 1), args))
     assert len({base, *others}) == len(others) + 1
     assert program_store.key("p", (config, lambda x: x), args) is None  # a function has no stable name
 
