@@ -151,7 +151,10 @@ def lower(name: str, fn, args: tuple, closed_over: Any = None, in_shardings=None
     """`jax.jit(fn, in_shardings=, out_shardings=).lower(*args)` (shardings as `jax.jit` takes them; None: not
     given), through the store: the exported module of `fn` on `args` is loaded when stored under
     `key(name, closed_over, args)`, else traced (and stored), and the program lowered from it. Traced directly
-    when the store is off or `closed_over` is None (a caller that cannot name what `fn` reads)."""
+    when the store is off or `closed_over` is None (a caller that cannot name what `fn` reads).
+
+    A program on several devices (a mesh inside `fn`) must name its shardings: the program lowered from an
+    exported module runs on the devices its shardings or committed arguments give it, one device without."""
     jit_kwargs = {k: v for k, v in (("in_shardings", in_shardings), ("out_shardings", out_shardings))
                   if v is not None}
     where = folder()
