@@ -30,8 +30,15 @@ from jax.custom_batching import custom_vmap
 from jax.extend.core import jaxpr_as_fun
 
 
+# Batches of fewer lanes than this run a branch in one pass over all lanes (`branch`'s `below`): on the XLA CPU
+# backend a pass of 32 to 256 lanes costs about the same, so one pass beats a cheap pass plus buffers. Measured on
+# LunarLander's step, 128 lanes of a trained population after 200 steps (80% in contact), one device: 7.0 ms per
+# step buffered, 3.4 ms in one pass (`benchmarks/results_lunar_lander.md`, 2026-12-18).
+ONE_PASS_BELOW = 512
+
+
 def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[Any], Any], operands: Any,
-           width: int | float = 32, below: int = 0) -> Any:
+           width: int | float = 32, below: int = 0, consistent: bool = False) -> Any:
     """`expensive(operands)` if `needed` (a bool scalar per agent) else `cheap(operands)`.
 
     Both functions take the operand pytree and return pytrees of the same structure, shapes and dtypes; they must
@@ -39,9 +46,11 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
     the lanes per buffer when batched: an int, or a float in (0, 1] for that fraction of the batch (for branches
     that many agents may need). Each pass costs `width` agents of `expensive`.
 
-    `below`: a batch of fewer lanes runs `expensive` on every lane, with no `cheap` pass and no buffers. Only for
-    a pair where `expensive` gives `cheap`'s result too where `needed` is false (a fast path and the general
-    case): at small batches a pass costs about the same whatever its width, so one is cheaper than two.
+    `below`: a batch of fewer lanes has no buffers: it runs `cheap` on every lane if no lane needs `expensive`,
+    else `expensive` on every lane (a conditional on the whole batch, so only one of them runs), and `cheap`'s
+    result kept where `needed` is false. At small batches a pass costs about the same whatever its width, so one
+    pass of all lanes is cheaper than a `cheap` pass and buffers. `consistent`: `expensive` gives `cheap`'s result
+    too where `needed` is false (a fast path and the general case), so that batch runs `expensive` alone.
     """
     expensive, cheap = _Traced(expensive), _Traced(cheap)
 
@@ -55,15 +64,29 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
         if not needed_batched:
             needed = jnp.broadcast_to(needed, (axis_size,))
         axes = jax.tree.map(lambda b: 0 if b else None, ops_batched)
+        cheap_all = jax.vmap(cheap, in_axes=(axes,))
         if axis_size < below:
-            out = jax.vmap(expensive, in_axes=(axes,))(operands)
+            out = jax.lax.cond(jnp.any(needed), _whole(jax.vmap(expensive, in_axes=(axes,)), cheap_all, needed,
+                                                       consistent), cheap_all, operands)
             return out, jax.tree.map(lambda _: True, out)
-        out = jax.vmap(cheap, in_axes=(axes,))(operands)
+        out = cheap_all(operands)
         out = _buffered(operands, ops_batched, needed, _lanes(width, axis_size), axis_size, out,
                         lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked))
         return out, jax.tree.map(lambda _: True, out)
 
     return run(needed, operands)
+
+
+def _whole(expensive_all: Callable, cheap_all: Callable, needed, consistent: bool) -> Callable:
+    """`expensive` on every lane of a batch, with `cheap`'s result where not `needed` unless `consistent`."""
+    if consistent:
+        return expensive_all
+
+    def run(operands):
+        keep = lambda e, c: jnp.where(needed.reshape(-1, *[1] * (e.ndim - 1)), e, c)  # noqa: E731
+        return jax.tree.map(keep, expensive_all(operands), cheap_all(operands))
+
+    return run
 
 
 def _lanes(width: int | float, axis_size: int) -> int:

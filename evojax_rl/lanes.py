@@ -15,11 +15,12 @@ def lane_step(env: Env, skip_done: bool):
     """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
 
     One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
-    whole buffer. With `skip_done`, a finished lane keeps its observation and state and costs nothing: running
-    lanes are stepped in buffers of half the lanes (`envs.sparse.branch`). Halves, not quarters: the LunarLander
-    queue keeps nearly every lane running until it drains, and each buffer pays the step's fixed cost again
-    (`benchmarks/bench_lunar_lander_lanes.py`, trained population: 62k against 50k real env-steps/s at 256
-    lanes per device, the same at 2048; whole lanes: slower at 2048).
+    whole buffer. With `skip_done`, a finished lane keeps its observation and state (`envs.sparse.branch`): a
+    batch under `sparse.ONE_PASS_BELOW` lanes steps every lane in one pass while any runs, and drops the finished
+    lanes' results; a larger one steps only its running lanes, in buffers of half the lanes. Halves, not
+    quarters: the LunarLander queue keeps nearly every lane running until it drains, and each buffer pays the
+    step's fixed cost again (`benchmarks/bench_lunar_lander_lanes.py`, trained population: 62k against 50k real
+    env-steps/s at 256 lanes per device, the same at 2048; whole lanes: slower at 2048).
     """
 
     def live(ops):
@@ -33,7 +34,8 @@ def lane_step(env: Env, skip_done: bool):
 
     def one(key, state, action, obs, done, params):
         ops = (key, state, action, obs, params)
-        return sparse.branch(~done, live, frozen, ops, width=0.5) if skip_done else live(ops)
+        return sparse.branch(~done, live, frozen, ops, width=0.5,
+                             below=sparse.ONE_PASS_BELOW) if skip_done else live(ops)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
 

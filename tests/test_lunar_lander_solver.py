@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from envs import sparse
 from envs.lunar_lander import contacts, solver
 from envs.testing import lunar_lander_gym
 
@@ -41,9 +42,12 @@ def six_slots(states):
     return full, np.asarray(count)
 
 
-@pytest.mark.parametrize("legs_path", [False, True], ids=["six-slot island in contact", "one slot per leg"])
-def test_shortcuts_change_no_number(states, six_slots, legs_path, monkeypatch):
-    if legs_path:  # the test's batch is small: let its contact buffers take the two-slot path too
+@pytest.mark.parametrize("legs_path, one_pass", [(False, True), (False, False), (True, False)],
+                         ids=["one pass, six-slot island", "buffers, six-slot island", "buffers, one slot per leg"])
+def test_shortcuts_change_no_number(states, six_slots, legs_path, one_pass, monkeypatch):
+    if not one_pass:  # the test's batch is small: let it take the buffers of a large one
+        monkeypatch.setattr(sparse, "ONE_PASS_BELOW", 0)
+    if legs_path:  # and let its contact buffers take the two-slot path too
         monkeypatch.setattr(solver, "FULL_ISLAND_BELOW", 0)
     full, count = six_slots
     branched, _ = jax.jit(jax.vmap(_island))(states)

@@ -124,7 +124,7 @@ def collide(bodies, old: Contacts, terrain_y, airborne: bool = False):
     # Most agents fly well above the ground: only those near it pay for the manifolds, also when batched.
     by_slot = _no_manifolds() if airborne else sparse.branch(
         jnp.any(jnp.stack(near)), lambda ops: _manifolds(*ops), lambda ops: _no_manifolds(), (ends, stacked),
-        width=0.25)
+        width=0.25, below=sparse.ONE_PASS_BELOW)
     manifolds = [jax.tree.map(lambda x: x[s], by_slot) for s in range(6)]
 
     impulses, begin, touching_new = [], [], []

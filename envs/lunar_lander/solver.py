@@ -42,11 +42,12 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
 
     A contact slot without manifold points is inert (zero masses: every impulse it computes is zero), so an agent
     solves only the slots that have points, in island order, and gets the numbers of the full six-slot island.
-    Batched (`envs.sparse.branch`), every agent solves its two joints only; the agents with contact points are
-    then solved again in buffers of half the batch (measured on the GA's evaluation of random agents, 256 lanes
-    per device: 15% faster than quarters), each with one slot per leg (`_one_slot_per_leg`), which is what 97-99%
-    of them have (a trained population's states, ad hoc); the rest, with a hull contact or a leg on two edges,
-    solve all six slots in buffers of 32 (in buffers under `FULL_ISLAND_BELOW` agents, all of them do).
+    Batched (`envs.sparse.branch`), a batch under `sparse.ONE_PASS_BELOW` lanes solves its two joints only if no
+    agent has contact points, else every agent takes the contact path in one pass. A larger batch solves the
+    joints of every agent, then the agents with contact points again in buffers of half the batch. On the
+    contact path an agent solves one slot per leg (`_one_slot_per_leg`), which is what 97-99% of them have (a
+    trained population's states, ad hoc); the rest, with a hull contact or a leg on two edges, solve all six
+    slots, in buffers of 32, or with every agent of a batch under `FULL_ISLAND_BELOW` lanes where any needs them.
     `airborne` (static): no contact point anywhere, so only the joints-only island is compiled.
     """
     operands = (bodies, manifolds, contacts, joint_impulses, force, torque, gravity, velocity_iterations,
@@ -54,7 +55,7 @@ def solve(bodies, manifolds: list[Manifold], contacts: Contacts, joint_impulses,
     if airborne:
         return island(*operands, slots=())
     return sparse.branch(jnp.any(contacts.count > 0), _touching, lambda ops: island(*ops, slots=()), operands,
-                         width=0.5)
+                         width=0.5, below=sparse.ONE_PASS_BELOW, consistent=True)
 
 
 def needs_six_slots(count) -> jax.Array:
@@ -67,7 +68,7 @@ def needs_six_slots(count) -> jax.Array:
 def _touching(operands):
     """`solve` for an agent with contact points."""
     return sparse.branch(needs_six_slots(operands[2].count), lambda ops: island(*ops, slots=CONTACT_ORDER),
-                         _one_slot_per_leg, operands, width=32, below=FULL_ISLAND_BELOW)
+                         _one_slot_per_leg, operands, width=32, below=FULL_ISLAND_BELOW, consistent=True)
 
 
 def _one_slot_per_leg(operands):
