@@ -24,10 +24,10 @@ from envs.lunar_lander.contacts import Contacts
 # legs[0]; within a body the newest contact first, approximated here by the higher edge index first.
 CONTACT_ORDER = (5, 4, 1, 0, 3, 2)  # slot = 2 * body + j, j = 0 for edge k, 1 for edge k + 1
 JOINT_ORDER = (1, 0)
-# Buffers of agents in contact smaller than this solve all six slots, in one pass: a pass of the two-slot path
-# plus one of 32 agents with all six (some agent of a buffer usually needs it) cost more there. Measured, island
-# solve of a trained population's contact states, 32 / 128 / 512 / 1024 agents: six slots 3.9 / 6.9 / 21.4 /
-# 29.4 ms, two slots 2.8 / 4.1 / 11.6 / 17.5 ms.
+# Batches of agents in contact smaller than this solve all six slots in one pass if any agent needs them (else two):
+# a pass of the two-slot path plus one of 32 agents with all six (some agent of a buffer usually needs it) cost
+# more there. Measured, island solve of a trained population's contact states, 32 / 128 / 512 / 1024 agents: six
+# slots 3.9 / 6.9 / 21.4 / 29.4 ms, two slots 2.8 / 4.1 / 11.6 / 17.5 ms.
 FULL_ISLAND_BELOW = 256
 
 
