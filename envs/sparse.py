@@ -83,10 +83,14 @@ def _whole(expensive_all: Callable, cheap_all: Callable, needed, consistent: boo
         return expensive_all
 
     def run(operands):
-        keep = lambda e, c: jnp.where(needed.reshape(-1, *[1] * (e.ndim - 1)), e, c)  # noqa: E731
-        return jax.tree.map(keep, expensive_all(operands), cheap_all(operands))
+        return _where_lanes(needed, expensive_all(operands), cheap_all(operands))
 
     return run
+
+
+def _where_lanes(mask, new, old):
+    """The pytree `new` in the lanes where `mask` (`[lanes]` bool), `old` elsewhere (leaves `[lanes, ...]`)."""
+    return jax.tree.map(lambda n, o: jnp.where(mask.reshape(-1, *[1] * (o.ndim - 1)), n, o), new, old)
 
 
 def _lanes(width: int | float, axis_size: int) -> int:
@@ -140,9 +144,7 @@ def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any],
         def lockstep(state):
             n, carry = state
             running = conds(operands, carry)
-            stepped = bodies(operands, carry)
-            keep = lambda new, old: jnp.where(running.reshape(-1, *[1] * (old.ndim - 1)), new, old)  # noqa: E731
-            return n + 1, jax.tree.map(keep, stepped, carry)
+            return n + 1, _where_lanes(running, bodies(operands, carry), carry)
 
         _, carry = jax.lax.while_loop(lambda s: (s[0] < together) & jnp.any(conds(operands, s[1])), lockstep,
                                       (jnp.int32(0), carry))

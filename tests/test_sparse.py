@@ -35,14 +35,15 @@ def test_batched_equals_cond_per_agent(width):
     assert not np.isnan(np.asarray(out["y"])).any()
 
 
-@pytest.mark.parametrize("size, lo, consistent, want", [
-    (8, 0.0, False, "cond"), (8, 0.0, True, "expensive"), (8, -1.0, True, "cheap"), (37, 0.0, True, "cond")])
-def test_below_runs_a_small_batch_in_one_pass(size, lo, consistent, want):
+@pytest.mark.parametrize("size, lo, hi, consistent, want", [
+    (8, 0.0, 1.0, False, "cond"), (8, 0.0, 1.0, True, "expensive"), (8, -1.0, 0.25, True, "cheap"),
+    (37, 0.0, 1.0, True, "cond")])
+def test_below_runs_a_small_batch_in_one_pass(size, lo, hi, consistent, want):
     """With `below`, a batch of fewer lanes runs `expensive` on every lane if any needs it (else `cheap`), and
     keeps `cheap`'s result where it is not needed unless the pair is `consistent` (then it trusts `expensive`).
     The two functions here disagree where `expensive` is not needed, which shows which ran; a batch of `below`
     lanes or more takes the buffers and gives each agent its own `cond`'s result."""
-    x = jnp.linspace(lo, 1.0, size) if lo == 0.0 else jnp.linspace(lo, 0.25, size)
+    x = jnp.linspace(lo, hi, size)  # hi < 0.5: no lane needs `expensive`
     out = jax.jit(jax.vmap(lambda xi: sparse.branch(xi >= 0.5, lambda o: jnp.abs(o), lambda o: -o, xi, width=4,
                                                     below=16, consistent=consistent)))(x)
     x = np.asarray(x)
