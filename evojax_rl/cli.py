@@ -116,6 +116,8 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--seeds", type=int, default=5)
     ex.add_argument("--out", type=Path, default=Path("docs/experiments"), metavar="DIR")
     ex.add_argument("--env", metavar="ENV_ID", help="run the study on another env than the paper's")
+    ex.add_argument("--preset", default="paper", help=(
+        "the preset under every variant (default paper: the paper's algorithm; tuned: the env's tuned settings)"))
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
                     help="override a setting for every variant (repeatable)")
     from evojax_rl.baselines import METHODS
@@ -454,6 +456,7 @@ def cmd_experiment(args) -> int:
         if args.seeds < 1:
             raise ValueError(f"--seeds: {args.seeds} is out of range; allowed: >= 1")
         overrides = dict(settings.parse_assignment(text) for text in args.assignments)
+        settings.load_preset(args.preset, args.env or STUDIES[names[0]].env_id)  # an unknown name: one line
         if args.env:
             import envs
 
@@ -468,7 +471,8 @@ def cmd_experiment(args) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     for name in names:
         study = STUDIES[name]
-        result = runner.run_study(study, args.seeds, args.env, overrides)
+        result = runner.run_study(study, args.seeds, args.env, overrides, args.preset,
+                                  lambda line: print(f"evojax-rl: {line}", file=sys.stderr, flush=True))
         if not writer:
             continue
         report.write_csv(args.out / f"{name}.csv", result)
@@ -498,6 +502,9 @@ def _vs_rl(args) -> int:
             raise ValueError(f"--seeds: {args.seeds} is out of range; allowed: >= 1")
         if args.assignments:
             raise ValueError("--set: not allowed for vs-rl (every method runs with its own tuned settings)")
+        if args.preset != "paper":
+            raise ValueError(f"--preset: {args.preset!r} is not allowed for vs-rl (every method runs with its own "
+                             "tuned settings)")
         if args.coordinator or args.num_processes or args.process_id is not None:
             raise ValueError("--coordinator, --num-processes, --process-id: not allowed for vs-rl (its methods run "
                              "one after another in one process)")

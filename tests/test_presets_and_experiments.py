@@ -129,6 +129,25 @@ def test_experiment_bad_name_is_one_line(capsys):
     assert "NAME" in capsys.readouterr().err
 
 
+def test_experiment_on_the_tuned_preset_says_so_and_logs_its_programs(tmp_path, capsys):
+    argv = ["experiment", "sharing", "--env", "CartPole-v1", "--preset", "tuned", "--seeds", "2", "--out",
+            str(tmp_path), "--set", "generations=2", "--set", "pop=16", "--set", "elites=2"]
+    assert main(argv) == 0
+    assert "`tuned` preset" in (tmp_path / "sharing.md").read_text()
+    err = capsys.readouterr().err
+    # sharing on / off are two static configurations: two programs, each compiled, run and done
+    for g in (1, 2):
+        assert f"sharing: program {g}/2 (2 runs x 2 generations): compiling" in err
+        assert f"sharing: program {g}/2 (2 runs x 2 generations): done in" in err
+
+
+def test_experiment_unknown_preset_is_one_line(tmp_path, capsys):
+    assert main(["experiment", "sharing", "--preset", "nope", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--preset" in err and "nope" in err and len(err.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())
+
+
 def test_study_runs_split_over_devices_match_one_vmapped_batch():
     """Three runs (padded to four) on the suite's two devices give the series of one plain vmapped batch."""
     from evojax_rl.experiments import runner

@@ -130,8 +130,8 @@ def write_summary(path: Path, study: Study, result: dict, seeds: int) -> None:
         "",
         f"**The paper's claim.** {study.claim}",
         "",
-        f"**What we measured** ({seeds} seeds, `paper` preset with `{study.base}`, {result['seconds']:.0f} s "
-        "including compilation): values at the last generation, mean ± std over seeds.",
+        f"**What we measured** ({seeds} seeds, `{result.get('preset', 'paper')}` preset with `{study.base}`, "
+        f"{result['seconds']:.0f} s including compilation): values at the last generation, mean ± std over seeds.",
         "",
         "| variant | " + " | ".join(panels) + " |",
         "|---|" + "---:|" * len(panels),

@@ -91,16 +91,20 @@ def run_group(config: ga.GAConfig, evaluation: EvalConfig, task: Task, params: S
     return {name: np.asarray(v).reshape(len(params), seeds, *v.shape[1:]) for name, v in out.items()}
 
 
-def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides: Optional[dict] = None) -> dict:
-    """Runs `study` (optionally on another env, with extra overrides for every variant).
+def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides: Optional[dict] = None,
+              preset: str = "paper", log: Optional[Callable[[str], None]] = None) -> dict:
+    """Runs `study` (optionally on another env, with extra overrides for every variant) on top of `preset` (the
+    paper's algorithm by default; `"tuned"`: the env's tuned settings alone). `log(line)`, if given, hears what each
+    program is doing (compiling, running, done), since one can run for many minutes.
 
-    Returns `{"labels": [...], "series": {name: [variants, seeds, generations] array}, "seconds": float}`.
+    Returns `{"labels": [...], "series": {name: [variants, seeds, generations] array}, "seconds": float,
+    "env_id": str, "preset": str}`.
     """
     env_id = env_id or study.env_id
     env = envs.make(env_id)
     built = []
     for label, variant in study.variants.items():
-        resolved = settings.resolve(env_id, preset="paper", overrides={**study.base, **variant, **(overrides or {})})
+        resolved = settings.resolve(env_id, preset=preset, overrides={**study.base, **variant, **(overrides or {})})
         config, params, evaluation, _ = settings.build(resolved, env)
         built.append((label, (config, evaluation), params, resolved["seed"]))
     groups = group_variants([static for _, static, _, _ in built])
@@ -108,11 +112,18 @@ def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides:
     task = Task(env)
     results: list[Optional[dict]] = [None] * len(built)
     start = time.perf_counter()
-    for (config, evaluation), members in groups.items():
+    for g, ((config, evaluation), members) in enumerate(groups.items()):
         keys = jax.random.split(jax.random.key(built[members[0]][3]), seeds)
-        out = run_group(config, evaluation, task, [built[i][2] for i in members], keys)
+        what = (f"{study.name}: program {g + 1}/{len(groups)} ({len(members) * seeds} runs x "
+                f"{config.generations} generations)")
+        began = time.perf_counter()
+        say = log or (lambda line: None)
+        say(f"{what}: compiling")
+        out = run_group(config, evaluation, task, [built[i][2] for i in members], keys,
+                        lambda: say(f"{what}: compiled in {time.perf_counter() - began:.0f} s, running"))
+        say(f"{what}: done in {time.perf_counter() - began:.0f} s")
         for j, i in enumerate(members):
             results[i] = {k: v[j] for k, v in out.items()}
     series = {k: np.stack([r[k] for r in results]) for k in results[0]}
     return {"labels": [b[0] for b in built], "series": series, "seconds": time.perf_counter() - start,
-            "env_id": env_id}
+            "env_id": env_id, "preset": preset}
