@@ -63,16 +63,16 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
         needed_batched, ops_batched = in_batched
         if not needed_batched:
             needed = jnp.broadcast_to(needed, (axis_size,))
-        axes = jax.tree.map(lambda b: 0 if b else None, ops_batched)
+        return _lanewise(on_lanes, axis_size, (True, ops_batched), (needed, operands))
+
+    def on_lanes(lanes, batched, args):
+        (needed, operands), axes = args, _axes(batched[1])
         cheap_all = jax.vmap(cheap, in_axes=(axes,))
-        if axis_size < below:
-            out = jax.lax.cond(jnp.any(needed), _whole(jax.vmap(expensive, in_axes=(axes,)), cheap_all, needed,
-                                                       consistent), cheap_all, operands)
-            return out, jax.tree.map(lambda _: True, out)
-        out = cheap_all(operands)
-        out = _buffered(operands, ops_batched, needed, _lanes(width, axis_size), axis_size, out,
-                        lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked))
-        return out, jax.tree.map(lambda _: True, out)
+        if lanes < below:
+            return jax.lax.cond(jnp.any(needed), _whole(jax.vmap(expensive, in_axes=(axes,)), cheap_all, needed,
+                                                        consistent), cheap_all, operands)
+        return _buffered(operands, batched[1], needed, _lanes(width, lanes), lanes, cheap_all(operands),
+                         lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked))
 
     return run(needed, operands)
 
@@ -137,7 +137,10 @@ def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any],
         ops_batched, init_batched = in_batched
         carry = jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *jnp.shape(x))), init,
                              init_batched)
-        axes = jax.tree.map(lambda b: 0 if b else None, ops_batched)
+        return _lanewise(on_lanes, axis_size, (ops_batched, jax.tree.map(lambda _: True, carry)), (operands, carry))
+
+    def on_lanes(lanes, batched, args):
+        (operands, carry), axes = args, _axes(batched[0])
         conds = jax.vmap(cond, in_axes=(axes, 0))
         bodies = jax.vmap(body, in_axes=(axes, 0))
 
@@ -153,11 +156,49 @@ def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any],
             return jax.vmap(lambda o, c: jax.lax.while_loop(lambda x: cond(o, x), lambda x: body(o, x), c),
                             in_axes=(axes, 0))(picked_ops, picked)
 
-        carry = _buffered(operands, ops_batched, conds(operands, carry), _lanes(width, axis_size), axis_size, carry,
-                          finish)
-        return carry, jax.tree.map(lambda _: True, carry)
+        return _buffered(operands, batched[0], conds(operands, carry), _lanes(width, lanes), lanes, carry, finish)
 
     return run(operands, init)
+
+
+def _axes(batched):
+    """`vmap` in_axes for a pytree of per-leaf flags: 0 where the leaf has a lane axis, None where not."""
+    return jax.tree.map(lambda b: 0 if b else None, batched)
+
+
+def _lanewise(fn: Callable[[int, Any, Any], Any], lanes: int, batched: Any, args: Any):
+    """`fn(lanes, batched, args)` for a batch of `lanes` lanes, and `(its result, all leaves batched)`: the
+    return of a `custom_vmap` rule. `args` leaves have a leading lane axis where `batched` (a pytree of bools of
+    `args`' structure) is true; `fn` returns leaves `[lanes, ...]`.
+
+    Under another `jax.vmap` (the runs of a study or sweep, each a batch of lanes) the outer batch is folded into
+    the lanes: `fn` runs once on `outer * lanes` lanes. Otherwise the outer vmap would batch `fn`'s own control
+    flow per run, where a batched `lax.cond` runs both branches on every lane and a batched `while_loop` runs every
+    run's buffers in lockstep (measured: 4 runs of 256 lanes vmapped took 6x their time one after another).
+    """
+
+    @custom_vmap
+    def call(args):
+        return fn(lanes, batched, args)
+
+    @call.def_vmap
+    def folded(outer, in_batched, args):
+        def fold(x, lane, run):  # [outer?, lanes?, ...] -> [outer * lanes, ...] where either axis is there
+            if not (lane or run):
+                return x
+            if not lane:
+                x = jnp.broadcast_to(x[:, None], (outer, lanes, *x.shape[1:]))
+            elif not run:
+                x = jnp.broadcast_to(x[None], (outer, *x.shape))
+            return x.reshape(outer * lanes, *x.shape[2:])
+
+        flat = jax.tree.map(fold, args, batched, in_batched[0])
+        out, _ = _lanewise(fn, outer * lanes, jax.tree.map(lambda a, b: a or b, batched, in_batched[0]), flat)
+        out = jax.tree.map(lambda y: y.reshape(outer, lanes, *y.shape[1:]), out)
+        return out, jax.tree.map(lambda _: True, out)
+
+    out = call(args)
+    return out, jax.tree.map(lambda _: True, out)
 
 
 class _Traced:

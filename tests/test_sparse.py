@@ -51,6 +51,36 @@ def test_below_runs_a_small_batch_in_one_pass(size, lo, hi, consistent, want):
     np.testing.assert_array_equal(out, expected)
 
 
+@pytest.mark.parametrize("runs, lanes, want", [(2, 10, "cond"), (1, 10, "expensive")])
+def test_an_outer_vmap_folds_its_runs_into_the_lanes(runs, lanes, want):
+    """Under a second vmap (the runs of a study, each a batch of lanes), the branch sees `runs * lanes` lanes: 2 x
+    10 lanes are not below 16 and take the buffers (each agent its own `cond`), where each run's 10 lanes alone
+    would run in one pass (`expensive` on every lane, the pair being `consistent`). Unvmapped by the outer batch,
+    a batched `lax.cond` would run both functions on every lane."""
+    x = jnp.linspace(0.0, 1.0, runs * lanes).reshape(lanes, runs).T  # every run has lanes on both sides of 0.5
+    run = jax.vmap(jax.vmap(lambda xi: sparse.branch(xi >= 0.5, lambda o: jnp.abs(o), lambda o: -o, xi, width=4,
+                                                     below=16, consistent=True)))
+    x_np = np.asarray(x)
+    expected = {"cond": np.where(x_np >= 0.5, x_np, -x_np), "expensive": np.abs(x_np)}[want]
+    np.testing.assert_array_equal(np.asarray(jax.jit(run)(x)), expected)
+
+
+def test_an_outer_vmap_of_unbatched_operands_matches_each_agents_cond():
+    """Operands batched over the runs only (one scale per run), over the lanes only, and over neither."""
+    x = jax.random.uniform(jax.random.PRNGKey(3), (3, 13))
+    scale, offset = jnp.array([1.0, 2.0, 3.0]), jnp.float32(0.25)
+
+    def one(xi, s, o):
+        return sparse.branch(xi >= 0.5, lambda ops: {"y": jnp.sqrt(ops[0] - 0.5) * ops[1] + ops[2]},
+                             lambda ops: {"y": -ops[0] + ops[2]}, (xi, s, o), width=4)
+
+    out = jax.jit(jax.vmap(jax.vmap(one, in_axes=(0, None, None)), in_axes=(0, 0, None)))(x, scale, offset)
+    x_np, s_np = np.asarray(x), np.asarray(scale)[:, None]
+    with np.errstate(invalid="ignore"):
+        want = np.where(x_np >= 0.5, np.sqrt(x_np - np.float32(0.5)) * s_np, -x_np) + np.float32(0.25)
+    np.testing.assert_allclose(np.asarray(out["y"]), want, rtol=1e-6)
+
+
 @pytest.mark.parametrize("needed", [True, False])
 def test_all_or_none_needed(needed):
     x = jnp.linspace(0.6, 1.0, 10)
@@ -108,6 +138,19 @@ def test_while_loop_batched_equals_each_agents_loop(together, width):
                                           (jnp.float32(xi), jnp.int32(0)))
         assert ox == ref_x and on == ref_n
     assert np.asarray(out_n).max() > 10 and np.asarray(out_n).min() == 0  # stragglers and agents with no iteration
+
+
+def test_while_loop_under_an_outer_vmap_equals_each_agents_loop():
+    x = jnp.exp(jax.random.uniform(jax.random.PRNGKey(4), (3, 17), minval=-1.0, maxval=12.0))
+    limits = jnp.array([1.0, 4.0, 0.5])  # one per run
+    run = jax.jit(jax.vmap(jax.vmap(lambda xi, lim: sparse.while_loop(_above, _halvings, lim, (xi, jnp.int32(0)),
+                                                                      together=2, width=5), in_axes=(0, None))))
+    out_x, out_n = run(x, limits)
+    for r in range(3):
+        for xi, ox, on in zip(np.asarray(x[r]), np.asarray(out_x[r]), np.asarray(out_n[r])):
+            ref_x, ref_n = jax.lax.while_loop(lambda c: _above(limits[r], c), lambda c: _halvings(limits[r], c),
+                                              (jnp.float32(xi), jnp.int32(0)))
+            assert ox == ref_x and on == ref_n
 
 
 def test_while_loop_unbatched_is_a_while_loop():
