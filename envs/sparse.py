@@ -14,6 +14,10 @@ the agent's constraints are satisfied): batched, `lax.while_loop` runs every age
 so one agent needing 60 iterations makes the whole batch do 60; here the batch runs together for the first few
 iterations only, and the agents still running then finish in buffers of their own.
 
+Under a second `vmap` (the runs of a study or sweep, each stepping a batch of lanes) both fold the outer batch
+into their lanes and decide on `runs * lanes` lanes (`_lanewise`): left to the outer vmap, their own `cond`s and
+loops would be batched per run, both branches running on every lane.
+
 Both trace their functions once per call. `custom_vmap` traces the one-agent version, and the batching rule
 would trace the functions again (and a nested `branch` a third time, the LunarLander step's continuous
 collision inside `evojax_rl.lanes`'s skip of finished lanes); instead the rule evaluates the jaxprs traced for

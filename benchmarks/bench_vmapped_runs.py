@@ -1,0 +1,73 @@
+"""A study's or sweep's runs vmapped against the same runs one after another: LunarLander evaluations.
+
+    python benchmarks/bench_vmapped_runs.py --run RUN_DIR [--runs 4] [--pop 64] [--chunk 64]
+                                            [--population trained|random]
+
+`evojax-rl experiment` and `evojax-rl sweep` batch whole GA runs with `jax.vmap`, so every branch and loop of the
+env step runs under a second vmap (runs x lanes). This times `--runs` evaluations of `--pop` agents x 4 common
+episodes (the tuned preset's schedule: refill + skip, `--chunk` agents per block) as one vmapped program against
+the same evaluations called one after another, on one XLA device, and checks that both give the same returns bit
+for bit. The population is as in `bench_lunar_lander_lanes.py` (the champion of RUN_DIR with noise, or uniform
+genes). Reported: compile seconds of each program, the median of 3 calls, their ratio, and how many returns are
+equal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import statistics
+import time
+
+import jax
+import numpy as np
+
+import envs
+from bench_lunar_lander_lanes import EPISODES, population
+from evojax_rl import run_dir
+from evojax_rl.rollout import evaluate
+
+
+def median_seconds(call, repeats: int = 3):
+    """The median wall-clock seconds of `repeats` calls of `call()` (blocked until ready), and the last result."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(call())
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", required=True, help="a LunarLander-v3 run folder (its champion seeds the population)")
+    ap.add_argument("--runs", type=int, default=4)
+    ap.add_argument("--pop", type=int, default=64)
+    ap.add_argument("--chunk", type=int, default=64)
+    ap.add_argument("--population", choices=("trained", "random"), default="trained")
+    args = ap.parse_args()
+
+    env_id, spec, champion = run_dir.load_champion(args.run)
+    env = envs.make(env_id)
+    genomes = population(args.population, champion, args.runs * args.pop).reshape(args.runs, args.pop, -1)
+    keys = jax.random.split(jax.random.key(1), args.runs)
+    run = functools.partial(evaluate, env=env, spec=spec, episodes=EPISODES, chunk=args.chunk, horizon=1000,
+                            compaction=(), skip_done=True, refill=True)
+    t0 = time.perf_counter()
+    one = jax.jit(run).lower(keys[0], genomes[0]).compile()
+    t1 = time.perf_counter()
+    many = jax.jit(jax.vmap(run)).lower(keys, genomes).compile()
+    t2 = time.perf_counter()
+    apart, outs = median_seconds(lambda: [one(keys[r], genomes[r]) for r in range(args.runs)])
+    together, out = median_seconds(lambda: many(keys, genomes))
+    returns_apart = np.stack([np.asarray(o.returns) for o in outs])
+    returns_together = np.asarray(out.returns)
+    equal = int((returns_apart == returns_together).sum())
+    print(f"{env_id}, {args.population} population: {args.runs} runs x {args.pop} agents x {EPISODES} episodes, "
+          f"chunk {args.chunk}, one device; compile s: one run {t1 - t0:.0f}, vmapped runs {t2 - t1:.0f}")
+    print(f"one after another {apart:.2f} s, vmapped {together:.2f} s, ratio {together / apart:.2f}; returns equal "
+          f"{equal}/{returns_apart.size}, largest difference {np.abs(returns_apart - returns_together).max():.3g}")
+
+
+if __name__ == "__main__":
+    main()
