@@ -111,13 +111,13 @@ def run_study(study: Study, seeds: int, env_id: Optional[str] = None, overrides:
 
     task = Task(env)
     results: list[Optional[dict]] = [None] * len(built)
+    say = log or (lambda line: None)
     start = time.perf_counter()
     for g, ((config, evaluation), members) in enumerate(groups.items()):
         keys = jax.random.split(jax.random.key(built[members[0]][3]), seeds)
         what = (f"{study.name}: program {g + 1}/{len(groups)} ({len(members) * seeds} runs x "
                 f"{config.generations} generations)")
         began = time.perf_counter()
-        say = log or (lambda line: None)
         say(f"{what}: compiling")
         out = run_group(config, evaluation, task, [built[i][2] for i in members], keys,
                         lambda: say(f"{what}: compiled in {time.perf_counter() - began:.0f} s, running"))
