@@ -129,16 +129,22 @@ def test_experiment_bad_name_is_one_line(capsys):
     assert "NAME" in capsys.readouterr().err
 
 
-def test_experiment_on_the_tuned_preset_says_so_and_logs_its_programs(tmp_path, capsys):
+def test_experiment_on_the_tuned_preset_says_so_and_logs_its_programs(tmp_path, capsys, monkeypatch):
+    from evojax_rl.experiments import runner
+
+    monkeypatch.setattr(runner, "PROGRESS_EVERY_S", 0.0)  # every generation's line, as a long program's would be
     argv = ["experiment", "sharing", "--env", "CartPole-v1", "--preset", "tuned", "--seeds", "2", "--out",
-            str(tmp_path), "--set", "generations=2", "--set", "pop=16", "--set", "elites=2"]
+            str(tmp_path), "--set", "generations=3", "--set", "pop=16", "--set", "elites=2"]
     assert main(argv) == 0
     assert "`tuned` preset" in (tmp_path / "sharing.md").read_text()
     err = capsys.readouterr().err
-    # sharing on / off are two static configurations: two programs, each compiled, run and done
+    # sharing on / off are two static configurations: two programs, each compiled, run generation by generation
+    # (the last one's line is its "done") and done
     for g in (1, 2):
-        assert f"sharing: program {g}/2 (2 runs x 2 generations): compiling" in err
-        assert f"sharing: program {g}/2 (2 runs x 2 generations): done in" in err
+        what = f"sharing: program {g}/2 (2 runs x 3 generations)"
+        lines = [line for line in err.splitlines() if what in line]
+        assert [line.split(": ")[-1].split(" in ")[0].split(" after ")[0] for line in lines] == [
+            "compiling", "compiled", "generation 1/3", "generation 2/3", "done"], lines
 
 
 def test_experiment_unknown_preset_is_one_line(tmp_path, capsys):
@@ -156,12 +162,19 @@ def test_study_runs_split_over_devices_match_one_vmapped_batch():
     from evojax_rl.policy import PolicySpec
 
     config = GAConfig(policy=PolicySpec(4, (4,), 2, True), pop_size=8, generations=3, elites=2)
-    run = runner.whole_run(config, EvalConfig(), Task(envs.make("CartPole-v1")), config.generations)
+    start, advance = runner.whole_run(config, EvalConfig(), Task(envs.make("CartPole-v1")))
     keys = jax.random.split(jax.random.key(0), 3)
     params = jax.tree.map(lambda x: jnp.full((3,), x, jnp.float32), GAParams())
     params = params.replace(mutation_rate=jnp.array([0.05, 0.1, 0.4]))
-    sharded = runner.run_batch(run, keys, params)
-    plain = jax.device_get(jax.jit(jax.vmap(run))(keys, params))
+    heard = []
+    sharded = runner.run_batch((start, advance), keys, params, 3, on_generation=heard.append)
+    assert heard == [1, 2, 3]
+
+    def scanned(key, p):  # the whole run as one program
+        return jax.lax.scan(lambda state, _: advance(state, p), start(key, p), None, length=3)[1]
+
+    plain = jax.device_get(jax.jit(jax.vmap(scanned))(keys, params))
     assert jax.device_count() == 2 and sharded["mean"].shape == (3, 3)
-    for name in ("best", "mean", "variance"):
+    assert sharded["frontier_low"].shape == plain["frontier_low"].shape == (3, 3, 4)
+    for name in ("best", "mean", "variance", "real_steps"):
         np.testing.assert_allclose(sharded[name], plain[name], rtol=1e-6)

@@ -2,8 +2,8 @@
 group by group so that a killed sweep continues with `--resume`.
 
 Settings whose built `(GAConfig, EvalConfig)` are equal differ only in `GAParams` (numbers); they and every seed
-run as one program (`evojax_rl.experiments.runner.run_group`: `jax.vmap` of `lax.scan`-over-generations runs,
-split over the local devices). Every other difference (pop, network, operator kinds, evaluation settings) is a
+run as one program (`evojax_rl.experiments.runner.run_group`: `jax.vmap` of whole runs called a generation at a
+time, split over the local devices). Every other difference (pop, network, operator kinds, evaluation settings) is a
 group, i.e. a program, of its own. The sweep folder:
 
     OUT/sweep.json   the plan (env, base settings, grid, sample, seeds, every setting) and each setting's group
@@ -259,9 +259,9 @@ def _group_rows(sweep: Sweep, group: int, members: list[int], series: dict[str, 
 
 @contextlib.contextmanager
 def _ticking(bar):
-    """Redraws `bar` every second meanwhile (every 30 s into a log file, where each redraw is a line): a group is
-    one program that reports nothing until it ends (minutes at full size), so its elapsed time is what shows it is
-    running."""
+    """Redraws `bar` every second meanwhile (every 30 s into a log file, where each redraw is a line): a group
+    shows its generation in the bar's postfix, but one generation can take minutes at full size, so its elapsed
+    time is what shows it is running."""
     stop = threading.Event()
     interval = 1.0 if sys.stderr.isatty() else 30.0
 
@@ -325,7 +325,8 @@ def execute(sweep: Sweep, quiet: bool = False, top: int = 10, write: bool = True
 
         with _ticking(bar):
             series = runner.run_group(config, evaluation, task, [sweep.params[i] for i in members], keys,
-                                      on_compiled)
+                                      on_compiled, lambda done: bar.set_postfix_str(
+                                          f"generation {done}/{config.generations}", refresh=False))
         new_rows, new_curves = _group_rows(sweep, g, members, series, ran[0] - began, time.perf_counter() - ran[0])
         curves = sorted(curves + new_curves, key=lambda r: (*_order(r), int(r["generation"])))
         rows = sorted(rows + new_rows, key=_order)
