@@ -2,8 +2,8 @@
 group by group so that a killed sweep continues with `--resume`.
 
 Settings whose built `(GAConfig, EvalConfig)` are equal differ only in `GAParams` (numbers); they and every seed
-run as one program (`evojax_rl.experiments.runner.run_group`: `jax.vmap` of whole runs called a generation at a
-time, split over the local devices). Every other difference (pop, network, operator kinds, evaluation settings) is a
+run as one program (`evojax_rl.batched_runs.run_group`: `jax.vmap` of whole runs called a generation at a time,
+split over the local devices). Every other difference (pop, network, operator kinds, evaluation settings) is a
 group, i.e. a program, of its own. The sweep folder:
 
     OUT/sweep.json   the plan (env, base settings, grid, sample, seeds, every setting) and each setting's group
@@ -33,9 +33,8 @@ import numpy as np
 
 import envs
 from envs.core import Env
-from evojax_rl import run_dir, settings
+from evojax_rl import batched_runs, run_dir, settings
 from evojax_rl.evaluation import EvalConfig, Task
-from evojax_rl.experiments import runner
 from evojax_rl.ga import GAConfig, GAParams
 from evojax_rl.sweep import plan as planning
 from evojax_rl.sweep import report
@@ -210,7 +209,7 @@ def prepare(env_id: Optional[str], *, grid: Sequence[str] = (), sample: Sequence
             _check_new_folder(out)
     env = envs.make(plan.env_id)
     built = [settings.build(plan.settings(i), env) for i in range(len(plan.points))]
-    grouped = runner.group_variants([(config, evaluation) for config, _, evaluation, _ in built])
+    grouped = batched_runs.group_variants([(config, evaluation) for config, _, evaluation, _ in built])
     groups = [(config, evaluation, members) for (config, evaluation), members in grouped.items()]
     target = plan.base["termination.target"]
     target_from = "termination.target"
@@ -324,7 +323,7 @@ def execute(sweep: Sweep, quiet: bool = False, top: int = 10, write: bool = True
             bar.set_description(f"running {what}")
 
         with _ticking(bar):
-            series = runner.run_group(config, evaluation, task, [sweep.params[i] for i in members], keys,
+            series = batched_runs.run_group(config, evaluation, task, [sweep.params[i] for i in members], keys,
                                       on_compiled, lambda done: bar.set_postfix_str(
                                           f"generation {done}/{config.generations}", refresh=False))
         new_rows, new_curves = _group_rows(sweep, g, members, series, ran[0] - began, time.perf_counter() - ran[0])
