@@ -105,7 +105,7 @@ LAYERS = [
     {"evojax_rl.operators", "evojax_rl.fitness"},
     {"evojax_rl.ga"},
     {"evojax_rl.lanes", "evojax_rl.episode_queue", "evojax_rl.rollout", "evojax_rl.evaluation"},
-    {"evojax_rl.generation", "evojax_rl.programs"},
+    {"evojax_rl.generation", "evojax_rl.programs", "evojax_rl.batched_runs"},
     {"evojax_rl.trainer"},
     {"evojax_rl.settings", "evojax_rl.run_dir", "evojax_rl.checkpoint", "evojax_rl.deploy", "evojax_rl.plots",
      "evojax_rl.tensorboard_log", "evojax_rl.video"},
