@@ -5,10 +5,11 @@ markdown table of Gymnasium scores, env steps and times (compile + run from `sum
 wall-clock, compilation included). `--cold` gives every run an empty compile cache folder of its own, so each
 pays the whole compilation, as on a new machine; `--warm` gives each env and preset a cache folder of its own that
 a one-generation run of the preset (`--time-budget`, not in the table) fills first, so every seed starts as on a
-machine that ran the preset before; otherwise runs share the user's cache.
+machine that ran the preset before; otherwise runs share the user's cache. `--set KEY=VALUE` (repeatable) is
+passed to every run, to table a candidate change to a preset before adopting it.
 
     python benchmarks/solve_table.py [--envs CartPole-v1 MountainCar-v0] [--seeds 0 1 2 3 4] [--out runs/table]
-                                     [--presets tuned paper] [--cold | --warm]
+                                     [--presets tuned paper] [--cold | --warm] [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--presets", nargs="+", default=["tuned", "paper"])
     parser.add_argument("--out", type=Path, default=Path("runs/table"))
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a setting passed to every run (repeatable)")
     cache_mode = parser.add_mutually_exclusive_group()
     cache_mode.add_argument("--cold", action="store_true", help="an empty compile cache folder for every run")
     cache_mode.add_argument("--warm", action="store_true",
@@ -49,11 +52,16 @@ def main() -> None:
             warm = tempfile.TemporaryDirectory(prefix="evojax-rl-warm-cache-") if args.warm else nullcontext()
             with warm as warm_folder:
                 if warm_folder:  # the preset's programs, compiled and stored by a run stopped after a generation
-                    _cli("run", env_id, "--preset", preset, "--time-budget", "0.001", "--out",
+                    _cli("run", env_id, "--preset", preset, *_settings(args), "--time-budget", "0.001", "--out",
                          str(args.out / f"{env_id}-{preset}-warm-up"), "--force", "--quiet",
                          "--compile-cache", warm_folder)
                 for seed in args.seeds:
                     _table_row(args, env_id, preset, seed, warm_folder)
+
+
+def _settings(args) -> list[str]:
+    """The `--set KEY=VALUE` arguments given to every run."""
+    return [arg for setting in args.set for arg in ("--set", setting)]
 
 
 def _table_row(args, env_id: str, preset: str, seed: int, warm_folder) -> None:
@@ -63,8 +71,8 @@ def _table_row(args, env_id: str, preset: str, seed: int, warm_folder) -> None:
     with cold as folder:
         cache = ["--compile-cache", folder] if folder else []
         start = time.perf_counter()
-        _cli("run", env_id, "--preset", preset, "--seed", str(seed), "--out", str(out), "--force", "--quiet",
-             *cache)
+        _cli("run", env_id, "--preset", preset, *_settings(args), "--seed", str(seed), "--out", str(out),
+             "--force", "--quiet", *cache)
         wall = time.perf_counter() - start
     result = json.loads(_cli("eval", str(out), "--gym", "--episodes", "100", "--json"))
     run = json.loads((out / "summary.json").read_text())
