@@ -322,10 +322,14 @@ def execute(sweep: Sweep, quiet: bool = False, top: int = 10, write: bool = True
             ran.append(time.perf_counter())
             bar.set_description(f"running {what}")
 
+        def on_generation(done):
+            bar.set_postfix_str(f"generation {done}/{config.generations}", refresh=False)
+
         with _ticking(bar):
+            # Quiet: no generation reports, which would wait for each generation to finish for a hidden bar.
             series = batched_runs.run_group(
                 config, evaluation, task, [sweep.params[i] for i in members], keys, on_compiled,
-                lambda done: bar.set_postfix_str(f"generation {done}/{config.generations}", refresh=False))
+                None if quiet else on_generation)
         new_rows, new_curves = _group_rows(sweep, g, members, series, ran[0] - began, time.perf_counter() - ran[0])
         curves = sorted(curves + new_curves, key=lambda r: (*_order(r), int(r["generation"])))
         rows = sorted(rows + new_rows, key=_order)
