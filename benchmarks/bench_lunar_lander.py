@@ -24,7 +24,6 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
 import argparse  # noqa: E402
-import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -37,6 +36,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from envs.lunar_lander import env as E  # noqa: E402
 from envs.testing import lunar_lander_gym, lunar_lander_heuristic, lunar_lander_replay  # noqa: E402
+from evojax_rl.bench.timing import median_call_seconds  # noqa: E402
 
 
 def make_rollout(steps: int, chunk: int = 0):
@@ -76,15 +76,11 @@ def make_rollout(steps: int, chunk: int = 0):
 def time_jax(rollout, pop, params, repeats):
     keys = jax.random.split(jax.random.PRNGKey(pop), pop)
     t0 = time.perf_counter()
-    count = int(rollout(keys, params)[0])
+    int(rollout(keys, params)[0])
     compile_s = time.perf_counter() - t0
-    times = []
-    for r in range(repeats):
-        keys = jax.random.split(jax.random.PRNGKey(pop + r + 1), pop)
-        t0 = time.perf_counter()
-        count = int(rollout(keys, params)[0])
-        times.append(time.perf_counter() - t0)
-    wall = statistics.median(times)
+    wall, counts = median_call_seconds(
+        lambda r: rollout(jax.random.split(jax.random.PRNGKey(pop + r + 1), pop), params), repeats)
+    count = int(counts[0])
     return count / wall, compile_s, wall, count
 
 

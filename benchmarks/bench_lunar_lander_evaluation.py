@@ -25,14 +25,13 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
 import argparse  # noqa: E402
 import functools  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
 from evojax_rl import settings  # noqa: E402
+from evojax_rl.bench.timing import compile_timed, median_call_seconds  # noqa: E402
 from evojax_rl.policy import random_genomes  # noqa: E402
 from evojax_rl.rollout import evaluate  # noqa: E402
 from evojax_rl.sharding import default_mesh  # noqa: E402
@@ -63,19 +62,13 @@ def main():
         run = jax.jit(functools.partial(evaluate, env=env, spec=config.policy, episodes=args.episodes,
                                         horizon=args.horizon, chunk=args.chunk, compaction=(), mesh=mesh,
                                         **SCHEDULES[name]))
-        t0 = time.perf_counter()
-        compiled = run.lower(jax.random.key(1), genomes).compile()
-        compile_s = time.perf_counter() - t0
-        times = []
-        for r in range(args.repeats):
-            t0 = time.perf_counter()
-            stats = jax.block_until_ready(compiled(jax.random.key(1), genomes))
-            times.append(time.perf_counter() - t0)
+        compiled, compile_s = compile_timed(run, jax.random.key(1), genomes)
+        wall, stats = median_call_seconds(lambda _: compiled(jax.random.key(1), genomes), args.repeats)
         returns = np.asarray(stats.returns)
         if reference is None:
             reference = returns
         assert np.array_equal(returns, reference), f"{name}: returns differ from {args.schedules[0]}'s"
-        wall, real = statistics.median(times), int(stats.real_steps.sum())
+        real = int(stats.real_steps.sum())
         print(f"{name} | {compile_s:.1f} | {wall:.2f} | {real / wall:,.0f} | {real:,} | "
               f"{int(stats.computed_steps.sum()):,}", flush=True)
 

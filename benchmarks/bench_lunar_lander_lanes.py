@@ -22,13 +22,12 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
 import argparse  # noqa: E402
 import functools  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
 
 import jax  # noqa: E402
 
 import envs  # noqa: E402
 from evojax_rl import run_dir  # noqa: E402
+from evojax_rl.bench.timing import compile_timed, median_call_seconds  # noqa: E402
 from evojax_rl.rollout import evaluate  # noqa: E402
 from evojax_rl.sharding import default_mesh  # noqa: E402
 
@@ -63,18 +62,13 @@ def main():
         run = jax.jit(functools.partial(evaluate, env=env, spec=spec, episodes=EPISODES, chunk=chunk,
                                         horizon=args.horizon, compaction=(), skip_done=True, refill=True,
                                         mesh=default_mesh(pop)))
-        t0 = time.perf_counter()
-        compiled = run.lower(jax.random.key(1), genomes, env_params=env.default_params).compile()
-        compile_s = time.perf_counter() - t0
+        compiled, compile_s = compile_timed(run, jax.random.key(1), genomes, env_params=env.default_params)
         for its in args.iterations:
             vel, pos = (int(x) for x in its.split("/"))
             params = env.default_params.replace(velocity_iterations=vel, position_iterations=pos)
-            times = []
-            for repeat in range(2):
-                t0 = time.perf_counter()
-                stats = jax.block_until_ready(compiled(jax.random.key(1 + repeat), genomes, env_params=params))
-                times.append(time.perf_counter() - t0)
-            wall, real = statistics.median(times), int(stats.real_steps.sum())
+            wall, stats = median_call_seconds(
+                lambda repeat: compiled(jax.random.key(1 + repeat), genomes, env_params=params), 2)
+            real = int(stats.real_steps.sum())
             cores = len(jax.devices())
             print(f"{pop} x {chunk} | {chunk * EPISODES} | {vel}/{pos} | {compile_s:.0f} | {wall:.2f} | "
                   f"{real / wall:,.0f} | {wall * cores / real * 1e6:.1f} | {real / (pop * EPISODES):.0f}", flush=True)

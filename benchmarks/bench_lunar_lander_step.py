@@ -22,9 +22,7 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
 
 import argparse  # noqa: E402
 import functools  # noqa: E402
-import statistics  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import jax  # noqa: E402
@@ -34,6 +32,7 @@ import numpy as np  # noqa: E402
 import envs  # noqa: E402
 from evojax_rl import policy, run_dir  # noqa: E402
 from evojax_rl.bench import Report, method, write  # noqa: E402
+from evojax_rl.bench.timing import compile_timed, median_call_seconds  # noqa: E402
 
 CALLS = 5
 
@@ -77,20 +76,13 @@ def measure(run: str, lane_counts: list[int], phases: list[int]) -> list[dict]:
         actions = jnp.asarray(np.random.default_rng(0).integers(0, 4, n), jnp.int32)
         first = jax.tree.map(lambda x: x[:n], states[phases[0]])
         print(f"step: compiling for {n} lanes", file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        compiled = step.lower(keys, first, actions, faithful).compile()
-        compile_s = time.perf_counter() - t0
+        compiled, compile_s = compile_timed(step, keys, first, actions, faithful)
         for phase in phases:
             state = jax.tree.map(lambda x: x[:n], states[phase])
             ms = {}
             for name, params in (("faithful", faithful), ("one", one_iteration)):
                 jax.block_until_ready(compiled(keys, state, actions, params))
-                times = []
-                for _ in range(CALLS):
-                    t0 = time.perf_counter()
-                    jax.block_until_ready(compiled(keys, state, actions, params))
-                    times.append(time.perf_counter() - t0)
-                ms[name] = statistics.median(times) * 1e3
+                ms[name] = median_call_seconds(lambda _: compiled(keys, state, actions, params), CALLS)[0] * 1e3
             rows.append(dict(lanes=n, phase=phase, contact=float(jnp.mean(jnp.any(state.contacts.count > 0, -1))),
                              ms=ms["faithful"], lane_steps_per_s=n / ms["faithful"] * 1e3, rest_ms=ms["one"],
                              iterations_ms=ms["faithful"] - ms["one"], compile_s=compile_s))

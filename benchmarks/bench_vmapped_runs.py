@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import statistics
-import time
 
 import jax
 import numpy as np
@@ -25,17 +23,8 @@ import numpy as np
 import envs
 from bench_lunar_lander_lanes import EPISODES, population
 from evojax_rl import run_dir
+from evojax_rl.bench.timing import compile_timed, median_call_seconds
 from evojax_rl.rollout import evaluate
-
-
-def median_seconds(call, repeats: int = 3):
-    """The median wall-clock seconds of `repeats` calls of `call()` (blocked until ready), and the last result."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(call())
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def main():
@@ -53,18 +42,15 @@ def main():
     keys = jax.random.split(jax.random.key(1), args.runs)
     run = functools.partial(evaluate, env=env, spec=spec, episodes=EPISODES, chunk=args.chunk, horizon=1000,
                             compaction=(), skip_done=True, refill=True)
-    t0 = time.perf_counter()
-    one = jax.jit(run).lower(keys[0], genomes[0]).compile()
-    t1 = time.perf_counter()
-    many = jax.jit(jax.vmap(run)).lower(keys, genomes).compile()
-    t2 = time.perf_counter()
-    apart, outs = median_seconds(lambda: [one(keys[r], genomes[r]) for r in range(args.runs)])
-    together, out = median_seconds(lambda: many(keys, genomes))
+    one, one_compile_s = compile_timed(jax.jit(run), keys[0], genomes[0])
+    many, many_compile_s = compile_timed(jax.jit(jax.vmap(run)), keys, genomes)
+    apart, outs = median_call_seconds(lambda _: [one(keys[r], genomes[r]) for r in range(args.runs)], 3)
+    together, out = median_call_seconds(lambda _: many(keys, genomes), 3)
     returns_apart = np.stack([np.asarray(o.returns) for o in outs])
     returns_together = np.asarray(out.returns)
     equal = int((returns_apart == returns_together).sum())
     print(f"{env_id}, {args.population} population: {args.runs} runs x {args.pop} agents x {EPISODES} episodes, "
-          f"chunk {args.chunk}, one device; compile s: one run {t1 - t0:.0f}, vmapped runs {t2 - t1:.0f}")
+          f"chunk {args.chunk}, one device; compile s: one run {one_compile_s:.0f}, vmapped runs {many_compile_s:.0f}")
     print(f"one after another {apart:.2f} s, vmapped {together:.2f} s, ratio {together / apart:.2f}; returns equal "
           f"{equal}/{returns_apart.size}, largest difference {np.abs(returns_apart - returns_together).max():.3g}")
 

@@ -20,6 +20,7 @@ import numpy as np
 import envs
 from evojax_rl import settings
 from evojax_rl.bench import Report, method
+from evojax_rl.bench.timing import compile_timed
 from evojax_rl.deploy import gym_returns
 from evojax_rl.operators import mutate
 from evojax_rl.policy import PolicySpec, random_genomes
@@ -53,9 +54,7 @@ def jax_rate(genomes: np.ndarray, repeats: int, chunk: int) -> dict:
         population = jax.device_put(population, state_shardings(population, pop, mesh))
     compaction = settings.build(settings.resolve("CartPole-v1"), env)[2].compaction  # the tuned lane schedule
     program = jax.jit(lambda k, p: evaluate(k, p, env, SPEC, chunk=chunk, mesh=mesh, compaction=compaction))
-    t0 = time.perf_counter()
-    compiled = program.lower(jax.random.key(1), population).compile()
-    compile_s = time.perf_counter() - t0
+    compiled, compile_s = compile_timed(program, jax.random.key(1), population)
     rates, real, computed = [], 0, 0
     for r in range(repeats):
         t0 = time.perf_counter()
