@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -120,6 +121,8 @@ def _parser() -> argparse.ArgumentParser:
         "the preset under every variant (default paper: the paper's algorithm; tuned: the env's tuned settings)"))
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="assignments",
                     help="override a setting for every variant (repeatable)")
+    ex.add_argument("--resume", action="store_true", help=(
+        "finish a killed study: its finished programs, kept in DIR/NAME.partial/, are not run again"))
     from evojax_rl.baselines import METHODS
 
     ex.add_argument("--methods", default=",".join(METHODS), metavar="M1,M2,...", help=(
@@ -461,28 +464,48 @@ def cmd_experiment(args) -> int:
             import envs
 
             envs.make(args.env)
+        _check_kept_programs(args, names)
     except ValueError as err:
         raise UsageError(str(err)) from None
     from evojax_rl import compile_cache
-    from evojax_rl.experiments import report, runner
+    from evojax_rl.experiments import report, resume, runner
 
     compile_cache.enable(args.compile_cache)
     if writer:
         args.out.mkdir(parents=True, exist_ok=True)
     for name in names:
         study = STUDIES[name]
+        keep = resume.folder(args.out, name) if writer else None
         result = runner.run_study(study, args.seeds, args.env, overrides, args.preset,
-                                  lambda line: print(f"evojax-rl: {line}", file=sys.stderr, flush=True))
+                                  lambda line: print(f"evojax-rl: {line}", file=sys.stderr, flush=True),
+                                  keep=keep, resume=args.resume)
         if not writer:
             continue
         report.write_csv(args.out / f"{name}.csv", result)
         report.write_plot(args.out / f"{name}.png", study, result)
         report.write_summary(args.out / f"{name}.md", study, result, args.seeds)
+        shutil.rmtree(keep, ignore_errors=True)  # the results are written: the kept programs are done with
         panels, rows = report.summary_table(study, result)
         best = max(rows, key=lambda row: row[1][0][0])
         print(f"{name}: {len(rows)} variants x {args.seeds} seeds on {result['env_id']} in {result['seconds']:.0f} s; "
               f"highest final {panels[0]}: {best[0]} ({best[1][0][0]:.3g}); {args.out / name}.md")
     return 0
+
+
+def _check_kept_programs(args, names: list[str]) -> None:
+    """ValueError where a study would overwrite the programs a killed run of it kept (without `--resume`), or
+    where `--resume` cannot work (a study of several processes: each would need the writer's files)."""
+    import jax
+
+    from evojax_rl.experiments import resume
+
+    if args.resume and jax.process_count() > 1:
+        raise ValueError("--resume: a study of several processes cannot resume; allowed: one process")
+    for name in names:
+        where = resume.folder(args.out, name)
+        if not args.resume and resume.holds_programs(where):
+            raise ValueError(f"--out: {str(where)!r} holds the finished programs of a killed run of {name}; "
+                             "allowed: --resume to finish it, or remove that folder to start again")
 
 
 def _vs_rl(args) -> int:

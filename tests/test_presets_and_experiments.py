@@ -145,6 +145,68 @@ def test_experiment_on_the_tuned_preset_says_so_and_logs_its_programs(tmp_path, 
             "compiling", "compiled", "generation 1/3", "generation 2/3", "done"], lines
 
 
+def test_a_killed_study_resumes_from_its_finished_programs(tmp_path, capsys, monkeypatch):
+    from evojax_rl.experiments import runner
+
+    argv = ["experiment", "sharing", "--env", "CartPole-v1", "--preset", "tuned", "--seeds", "2", "--set",
+            "generations=3", "--set", "pop=16", "--set", "elites=2"]
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    assert main([*argv, "--out", str(whole)]) == 0
+    real, calls = runner.run_group, []
+
+    def killed_in_the_second_program(*args, **kwargs):
+        calls.append(len(calls) + 1)
+        if len(calls) == 2:
+            raise RuntimeError("killed")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_group", killed_in_the_second_program)
+    with pytest.raises(RuntimeError, match="killed"):
+        main([*argv, "--out", str(killed)])
+    kept = killed / "sharing.partial"
+    assert sorted(p.name for p in kept.iterdir()) == ["program-1.npz"]
+    assert not (killed / "sharing.md").exists()
+    capsys.readouterr()
+
+    # without --resume the study would overwrite the kept program: one line, exit 2, the file untouched
+    before = (kept / "program-1.npz").read_bytes()
+    assert main([*argv, "--out", str(killed)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--resume" in err and "sharing.partial" in err
+    assert (kept / "program-1.npz").read_bytes() == before
+
+    calls.clear()
+    monkeypatch.setattr(runner, "run_group", lambda *args, **kwargs: calls.append(1) or real(*args, **kwargs))
+    assert main([*argv, "--out", str(killed), "--resume"]) == 0
+    assert len(calls) == 1  # only the second program ran
+    assert "sharing: program 1/2 (2 runs x 3 generations): finished before" in capsys.readouterr().err
+    assert not kept.exists()  # the results are written, the kept programs removed
+    assert (killed / "sharing.csv").read_text() == (whole / "sharing.csv").read_text()
+
+
+def test_a_kept_program_is_taken_only_under_its_key(tmp_path):
+    import numpy as np
+
+    from evojax_rl.experiments import resume
+
+    series = {"best": np.arange(6, dtype=np.float32).reshape(1, 2, 3)}
+    resume.save(tmp_path, 1, "key A", series, 12.5)
+    found, seconds = resume.load(tmp_path, 1, "key A")
+    assert np.array_equal(found["best"], series["best"]) and found["best"].dtype == np.float32 and seconds == 12.5
+    assert resume.load(tmp_path, 1, "key B") is None  # other settings or code: run again
+    assert resume.load(tmp_path, 2, "key A") is None  # never kept
+    (tmp_path / "program-1.npz").write_bytes(b"not a zip file")
+    assert resume.load(tmp_path, 1, "key A") is None  # unreadable: run again
+    assert resume.is_kept(tmp_path, 1) and resume.holds_programs(tmp_path)
+    assert [p.name for p in tmp_path.iterdir()] == ["program-1.npz"]  # no temporary file left
+
+
+def test_a_study_of_several_processes_cannot_resume(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(jax, "process_count", lambda: 2)
+    assert main(["experiment", "sharing", "--resume", "--out", str(tmp_path)]) == 2
+    assert "--resume" in capsys.readouterr().err
+
+
 def test_experiment_unknown_preset_is_one_line(tmp_path, capsys):
     assert main(["experiment", "sharing", "--preset", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
