@@ -6,8 +6,8 @@ choice (`evojax-rl bench sequential` runs the standard ones; the method: `evojax
                                              [--set KEY=VALUE ...]
 
 Generations `--skip` to `--generations - 1` are timed; a later window times populations further into a run, whose
-episodes are longer. `--set` overrides the tuned settings for both sides (e.g. a larger `eval.chunk` at a large
-population).
+episodes are longer. After the table of medians come each timed generation's row and the ratio of the window's
+totals. `--set` overrides the tuned settings for both sides (e.g. a larger `eval.chunk` at a large population).
 """
 
 from __future__ import annotations
@@ -38,6 +38,16 @@ def main() -> None:
     rows = [sequential.measure(env_id, pop, args.generations, args.skip, args.sample, args.seed,
                                tuple(args.assignments)) for env_id in args.envs for pop in args.pops]
     print("\n".join(sequential.report(rows).table()))
+    print("\nPer generation (the sequential side's env steps: its played agents only):\n")
+    print("| env | pop | generation | vectorised s | sequential s | ratio | env steps (vectorised) |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for row in rows:
+        for g in row["per_generation"]:
+            print(f"| {row['env_id']} | {row['pop']:,} | {g['generation']} | {g['ours_s']:.3f} | "
+                  f"{g['sequential_s']:.2f} | {g['sequential_s'] / g['ours_s']:.1f} | {g['ours_steps']:,.0f} |")
+        ours = sum(g["ours_s"] for g in row["per_generation"])
+        theirs = sum(g["sequential_s"] for g in row["per_generation"])
+        print(f"| {row['env_id']} | {row['pop']:,} | all timed | {ours:.3f} | {theirs:.2f} | {theirs / ours:.1f} | |")
 
 
 if __name__ == "__main__":

@@ -65,7 +65,9 @@ def sequential_generation(env, spec, population: np.ndarray, episodes: int, samp
 def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, seed: int,
             assignments: tuple[str, ...]) -> dict:
     """Median seconds per generation of both sides (generations `skip` .. `generations - 1`), their ratio, the
-    vectorised side's env steps per generation and compile seconds, for one env and population."""
+    vectorised side's env steps per generation and compile seconds, for one env and population; under
+    "per_generation", each timed generation's seconds and env steps of both sides (the sequential side's steps are
+    those of its played agents only, `played` of them)."""
     env = envs.make(env_id)
     resolved = settings.resolve(env_id, assignments=assignments, overrides={
         "pop": pop, "generations": generations, "seed": seed, "termination.target": None, "eval.episodes": 1,
@@ -87,13 +89,15 @@ def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, see
         seconds, steps, played = sequential_generation(gym, config.policy, np.asarray(evaluated[g]),
                                                        evaluation.episodes,
                                                        min(sample, pop), rng, config, params)
-        rows.append((ours[g - 1], seconds, result.history[g]["real_steps"], steps, played))
+        rows.append({"generation": g, "ours_s": float(ours[g - 1]), "sequential_s": seconds,
+                     "ours_steps": float(result.history[g]["real_steps"]), "sequential_steps": steps,
+                     "played": played})
     gym.close()
-    ours_s = statistics.median(r[0] for r in rows)
-    seq_s = statistics.median(r[1] for r in rows)
+    ours_s = statistics.median(r["ours_s"] for r in rows)
+    seq_s = statistics.median(r["sequential_s"] for r in rows)
     return {"env_id": env_id, "pop": pop, "episodes": evaluation.episodes, "ours_s": ours_s, "sequential_s": seq_s,
-            "ratio": seq_s / ours_s, "ours_steps": statistics.median(r[2] for r in rows),
-            "sampled": rows[0][4] < pop, "compile_s": result.compile_s}
+            "ratio": seq_s / ours_s, "ours_steps": statistics.median(r["ours_steps"] for r in rows),
+            "sampled": rows[0]["played"] < pop, "compile_s": result.compile_s, "per_generation": rows}
 
 
 def _figure(fig, rows):
