@@ -38,18 +38,8 @@ def main() -> None:
     rows = [sequential.measure(env_id, pop, args.generations, args.skip, args.sample, args.seed,
                                tuple(args.assignments)) for env_id in args.envs for pop in args.pops]
     print("\n".join(sequential.report(rows).table()))
-    print("\nPer generation (the sequential side's env steps are those of the agents it played):\n")
-    print("| env | pop | generation | vectorised s | sequential s | ratio | env steps (vectorised) | "
-          "env steps (sequential, agents played) |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for row in rows:
-        for g in row["per_generation"]:
-            print(f"| {row['env_id']} | {row['pop']:,} | {g['generation']} | {g['ours_s']:.3f} | "
-                  f"{g['sequential_s']:.2f} | {g['sequential_s'] / g['ours_s']:.1f} | {g['ours_steps']:,.0f} | "
-                  f"{g['sequential_steps']:,} ({g['played']:,}) |")
-        ours = sum(g["ours_s"] for g in row["per_generation"])
-        theirs = sum(g["sequential_s"] for g in row["per_generation"])
-        print(f"| {row['env_id']} | {row['pop']:,} | all timed | {ours:.3f} | {theirs:.2f} | {theirs / ours:.1f} | | |")
+    print("\nPer generation:\n")
+    print("\n".join(sequential.per_generation_report(rows).table()))
 
 
 if __name__ == "__main__":

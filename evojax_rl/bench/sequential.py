@@ -125,6 +125,23 @@ def report(rows: list[dict]) -> Report:
                   notes=[method(__doc__)], figure=_figure)
 
 
+def per_generation_report(rows: list[dict]) -> Report:
+    """`measure`'s rows, one table row per timed generation, and a row of each window's totals ("all timed")."""
+    lines = []
+    for row in rows:
+        timed = row["per_generation"]
+        total = {key: sum(g[key] for g in timed)
+                 for key in ("ours_s", "sequential_s", "ours_steps", "sequential_steps", "played")}
+        for g in [*timed, {"generation": "all timed", **total}]:
+            lines.append({"env_id": row["env_id"], "pop": row["pop"], **g, "ratio": g["sequential_s"] / g["ours_s"]})
+    columns = [("env_id", "env", ""), ("pop", "pop", ","), ("generation", "generation", ""),
+               ("ours_s", "vectorised s", ".3f"), ("sequential_s", "sequential s", ".2f"), ("ratio", "ratio", ".1f"),
+               ("ours_steps", "env steps (vectorised)", ",.0f"),
+               ("sequential_steps", "env steps (sequential, of the agents played)", ","),
+               ("played", "agents played", ",")]
+    return Report("sequential", "A GA generation: vectorised against sequential, per generation", columns, lines)
+
+
 def run(quick: bool) -> Report:
     """Full: CartPole-v1, MountainCar-v0 and LunarLander-v3 at pop 50, 1,000 and 10,000 (generations 1-3 timed,
     at most 100 agents played sequentially). Quick: CartPole-v1 at 50 and 1,000 (generations 1-2, 20 agents)."""
