@@ -88,9 +88,10 @@ class Fused:
         """One generation: `(next state, metrics)`."""
         return self._step(state, params)
 
-    def returns(self, key: jax.Array, genomes: np.ndarray) -> np.ndarray:
-        """`[n, episodes]` returns of `genomes [candidates + 1, D]`, every genome on the same fresh episodes."""
-        return to_host(self._returns(key, genomes))
+    def returns(self, key: jax.Array, genomes: np.ndarray, first: Optional[int] = None) -> np.ndarray:
+        """`[first, episodes]` returns of the first `first` (default: all) of `genomes [candidates + 1, D]`, every
+        genome on the same fresh episodes. All of them are played (one compiled program of that shape)."""
+        return to_host(self._returns(key, genomes))[:first]
 
 
 class Queued:
@@ -148,23 +149,23 @@ class Queued:
         candidates_shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
         self._lowered = (prepared, evaluated, told,
                          program_store.lower("queued-champion-inputs", self._champion_inputs,
-                                             (jax.random.key(0), candidates_shape), closed_over, **shardings[3]))
+                                             (jax.random.key(0), candidates_shape, jnp.int32(0)), closed_over,
+                                             **shardings[3]))
 
     def _calls(self, n: int):
-        """How `returns` plays the episodes of `n` genomes, `capacity` per device and call: (genomes per device,
-        episodes per device, each call's first episode `[calls]`, each call's episodes played per device
-        `[calls]`)."""
+        """How `returns` lays out the episodes of `n` genomes, `capacity` per device and call: (genomes per device,
+        episodes per device, each call's first episode `[calls]`)."""
         per_device = -(-n // self.devices)
         items = per_device * self.episodes
-        starts = np.arange(0, items, self.capacity)
-        return per_device, items, starts, np.minimum(self.capacity, items - starts)
+        return per_device, items, np.arange(0, items, self.capacity)
 
-    def _champion_inputs(self, key, genomes):
+    def _champion_inputs(self, key, genomes, first):
         """The queue of each of `returns`' calls (a tuple; leaves `[devices * capacity]`) and the genome table they
-        index (`[pop, D]`: each device's candidates in the first rows of its share)."""
+        index (`[pop, D]`: each device's candidates in the first rows of its share). Each call's `count` covers
+        the episodes of the first `first` (int32 scalar) genomes only."""
         devices, capacity = self.devices, self.capacity
         padded, _ = pad_rows(genomes, devices)
-        per_device, items, starts, counts = self._calls(genomes.shape[0])
+        per_device, items, starts = self._calls(genomes.shape[0])
         chunk = returns_chunk(self.evaluation.chunk, self.episodes)
         queue = episode_queue.population_queue(key, padded.shape[0], self.episodes, chunk, True, devices)
         rows = self.config.pop_size // devices
@@ -174,10 +175,11 @@ class Queued:
         offsets = starts[:, None] + np.arange(capacity)[None]
         take = np.where(offsets < items, offsets, 0)[:, None, :] + (np.arange(devices) * items)[None, :, None]
         take = take.reshape(len(starts), devices * capacity)
+        played = jnp.clip(first - jnp.arange(devices) * per_device, 0, per_device) * self.episodes  # [devices]
         calls = tuple(episode_queue.Queue(agent=queue.agent[t], reset_key=queue.reset_key[t],
                                           step_key=queue.step_key[t], lane=queue.lane[t],
-                                          count=jnp.full((devices,), count, jnp.int32))
-                      for t, count in zip(take, counts))
+                                          count=jnp.clip(played - start, 0, capacity).astype(jnp.int32))
+                      for t, start in zip(take, starts))
         return calls, table
 
     def compile(self) -> None:
@@ -190,20 +192,29 @@ class Queued:
         sums, computed = self._evaluate(queue, state.population, step_cap)
         return self._tell(state, sums, computed, params)
 
-    def returns(self, key: jax.Array, genomes: np.ndarray) -> np.ndarray:
-        """`[n, episodes]` returns of `genomes [n, D]` on the episodes `rollout.episode_returns` gives them, played
-        by the generation's evaluation program, `capacity` episodes per device and call."""
+    def returns(self, key: jax.Array, genomes: np.ndarray, first: Optional[int] = None) -> np.ndarray:
+        """`[first, episodes]` returns of the first `first` (default: all) of `genomes [n, D]` on the episodes
+        `rollout.episode_returns` gives them, played by the generation's evaluation program, `capacity` episodes
+        per device and call. The other genomes' episodes are not played: a call whose devices all have none is
+        skipped."""
         n = genomes.shape[0]
+        first = n if first is None else first
         # The calls' queues come laid out for the evaluation program: no eager indexing or re-layout here, each
         # of which would compile an op-by-op program on its first use in a process.
-        calls, table = self._inputs(key, jnp.asarray(genomes))
+        calls, table = self._inputs(key, jnp.asarray(genomes), jnp.int32(first))
         step_cap = jnp.int32(self.task.env.time_limit)
-        returns = []
-        for queue, count in zip(calls, self._calls(n)[3]):
+        played = [[] for _ in range(self.devices)]
+        for queue in calls:
+            counts = to_host(queue.count)
+            if not counts.any():
+                break  # the first genomes' episodes come first: no later call plays any
             sums, _ = self._evaluate(queue, table, step_cap)
-            returns.append(to_host(sums["ret"]).reshape(self.devices, self.capacity)[:, :count])
-        per_item = np.concatenate(returns, axis=1)  # [devices, items]: each device's candidates, one after another
-        return per_item.reshape(-1, self.episodes)[:n]
+            ret = to_host(sums["ret"]).reshape(self.devices, self.capacity)
+            for device, count in enumerate(counts):
+                played[device].append(ret[device, :count])
+        # Each device's genomes one after another, device after device; the first `first` of them were played.
+        per_device = [np.concatenate(p).reshape(-1, self.episodes) for p in played]
+        return np.concatenate(per_device)[:first]
 
 
 def for_run(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,

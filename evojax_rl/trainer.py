@@ -228,11 +228,17 @@ def best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
     `candidates + 1` noisy means, so it overstates the champion (in the 2026-12-14 LunarLander runs it
     read 4-22 points above Gymnasium's 100-episode score); its own fresh episodes do not. Returns (genome,
     mean return, std of returns) of the winner on those.
+
+    `evaluator(key, genomes, first=None)` gives the `[first, episodes]` returns of the first `first` (default all)
+    of `genomes`, every genome on the same episodes of `key` (`programs.Queued.returns` / `Fused.returns`).
     """
     top = evaluated[elites(state.fitness, candidates)]
     # On the host: the compiled evaluator takes them wherever it was compiled for, whatever the state's sharding.
     genomes = to_host(jnp.concatenate([top, state.best_genome[None]]))
     key_pick, key_score = jax.random.split(key)
     best = int(np.argmax(np.asarray(evaluator(key_pick, genomes)).mean(axis=1)))
-    returns = np.asarray(evaluator(key_score, genomes))[best]
+    # Only the winner plays the scoring episodes, moved to the first row: the queued layout then plays no episode
+    # of the others (its calls cover the first rows' episodes), a ninth of the work with the default 8 candidates.
+    order = np.concatenate([[best], np.delete(np.arange(genomes.shape[0]), best)])
+    returns = np.asarray(evaluator(key_score, genomes[order], first=1))[0]
     return np.asarray(genomes[best]), float(returns.mean()), float(returns.std())

@@ -68,17 +68,22 @@ def test_champion_is_scored_on_episodes_that_did_not_pick_it(key):
     state = ga.init(key, CONFIG, PARAMS).replace(fitness=jnp.arange(CONFIG.pop_size, dtype=jnp.float32))
     calls = []
 
-    def evaluator(k, candidates):  # row i: episode returns i on the first call, 100 - i on the second
-        calls.append(k)
+    def evaluator(k, candidates, first=None):  # a genome's returns: its first gene on the first call, 100 - it next
+        calls.append((k, candidates, first))
         assert candidates.shape == (6, CONFIG.num_params)
-        rows = np.arange(len(candidates), dtype=np.float32)[:, None]
-        return np.broadcast_to(rows if len(calls) == 1 else 100.0 - rows, (len(candidates), 5))
+        genes = np.asarray(candidates[:first, :1])
+        return np.broadcast_to(genes if len(calls) == 1 else 100.0 - genes, (len(genes), 5))
 
+    # candidates: the 5 fittest (fitness order) then best_genome, which gets the largest first gene
+    state = state.replace(best_genome=state.best_genome.at[0].set(50.0))
     genome, score, std = trainer.best_candidate(evaluator, jax.random.key(3), state.population, state, 5)
-    assert len(calls) == 2 and not np.array_equal(jax.random.key_data(calls[0]), jax.random.key_data(calls[1]))
-    # candidates: the 5 fittest (fitness order) then best_genome; the first call picks the last row
+    (pick_key, picked_from, pick_first), (score_key, scored, score_first) = calls
+    assert not np.array_equal(jax.random.key_data(pick_key), jax.random.key_data(score_key))
     np.testing.assert_array_equal(genome, np.asarray(state.best_genome))
-    assert (score, std) == (100.0 - 5, 0.0)
+    # all candidates play the pick; the winner alone, moved to the first row, the scoring episodes
+    assert pick_first is None and score_first == 1
+    np.testing.assert_array_equal(scored[0], genome)
+    assert (score, std) == (100.0 - 50.0, 0.0)
 
 
 def test_a_large_population_is_bred_in_blocks_with_draws_of_their_own(key, monkeypatch):

@@ -44,3 +44,30 @@ def test_queued_champion_returns_are_the_fused_evaluators():
     assert jax.device_count() == 2 and queued.capacity == 64 and got.shape == (9, 150)
     np.testing.assert_array_equal(got, want)
     assert len(np.unique(got)) > 20  # random agents: varied episodes, so a misplaced episode would show
+
+
+def test_queued_champion_returns_play_only_the_first_genomes():
+    """`returns(..., first=k)` plays the episodes of the first k genomes only, in fewer calls, with the returns
+    they get among all 9: the first genome's 150 episodes on device 0 in 3 calls of 64 (the 12 calls of all 9
+    genomes otherwise), the first 6 (5 on device 0, 1 on device 1) in 12."""
+    env = envs.make("CartPole-v1")
+    resolved = settings.resolve("CartPole-v1", overrides={
+        "pop": 64, "episodes": 2, "elites": 4, "eval.refill": True, "eval.skip_done": True, "eval.chunk": 8,
+        "eval.episodes": 150})
+    config, params, evaluation, _ = settings.build(resolved, env)
+    state = ga.init(jax.random.key(0), config, params)
+    genomes = np.asarray(state.population[:9])
+    queued = programs.for_run(config, params, evaluation, Task(env, mesh=default_mesh(config.pop_size)), state, 8,
+                              150, "queued")
+    queued.compile()
+    evaluate, calls = queued._evaluate, []
+    queued._evaluate = lambda *args: calls.append(args) or evaluate(*args)
+    every = queued.returns(jax.random.key(5), genomes)
+    played = {}
+    for first in (1, 6):
+        calls.clear()
+        returns = queued.returns(jax.random.key(5), genomes, first=first)
+        played[first] = len(calls), returns
+    assert jax.device_count() == 2 and (played[1][0], played[6][0]) == (3, 12)
+    np.testing.assert_array_equal(played[1][1], every[:1])
+    np.testing.assert_array_equal(played[6][1], every[:6])
