@@ -60,8 +60,9 @@ class Termination:
       target: stop once the generation's best agent reaches this mean return over `eval_episodes` fresh
         evaluation episodes (None: no target).
       stagnation: stop after this many generations without a new best fitness (0: never).
-      check_every: the target is checked on generations 0, K, 2K, ... only (a check costs `candidates + 1`
-        agents' `eval_episodes` episodes, on LunarLander about a generation's time).
+      check_every: the target is checked on generations 0, K, 2K, ... only (a check plays `candidates + 1`
+        agents' `eval_episodes` episodes to pick the winner and the winner's own `eval_episodes` to score it, on
+        LunarLander about a generation's time).
       eval_episodes: episodes of the target check and of the final champion evaluation.
       candidates: how many of the generation's fittest agents (by training fitness) are re-evaluated on
         `eval_episodes` fresh episodes for those checks, beside the best genome so far.
