@@ -239,7 +239,7 @@ def best_candidate(evaluator, key, evaluated: jax.Array, state: GAState,
     key_pick, key_score = jax.random.split(key)
     best = int(np.argmax(np.asarray(evaluator(key_pick, genomes)).mean(axis=1)))
     # Only the winner plays the scoring episodes, moved to the first row: the queued layout then plays no episode
-    # of the others (its calls cover the first rows' episodes), a ninth of the work with the default 8 candidates.
+    # of the others (its calls cover the first rows' episodes), a ninth of the episodes with 8 candidates.
     order = np.concatenate([[best], np.delete(np.arange(genomes.shape[0]), best)])
     returns = np.asarray(evaluator(key_score, genomes[order], first=1))[0]
     return np.asarray(genomes[best]), float(returns.mean()), float(returns.std())

@@ -77,7 +77,7 @@ def test_champion_is_scored_on_episodes_that_did_not_pick_it(key):
     # candidates: the 5 fittest (fitness order) then best_genome, which gets the largest first gene
     state = state.replace(best_genome=state.best_genome.at[0].set(50.0))
     genome, score, std = trainer.best_candidate(evaluator, jax.random.key(3), state.population, state, 5)
-    (pick_key, picked_from, pick_first), (score_key, scored, score_first) = calls
+    (pick_key, _, pick_first), (score_key, scored, score_first) = calls
     assert not np.array_equal(jax.random.key_data(pick_key), jax.random.key_data(score_key))
     np.testing.assert_array_equal(genome, np.asarray(state.best_genome))
     # all candidates play the pick; the winner alone, moved to the first row, the scoring episodes
