@@ -25,21 +25,26 @@ def test_queued_programs_give_the_fused_ones_results():
     assert (queued.champion_score, queued.champion_std) == (fused.champion_score, fused.champion_std)
 
 
-def test_queued_champion_returns_are_the_fused_evaluators():
-    """9 random genomes (padded to 10) x 150 episodes over 2 devices: 750 episodes per device, played in 12 calls of the
-    generation's 64-episode queue program, give `rollout.episode_returns`' returns episode by episode."""
+def _champion_programs(*layouts: str):
+    """The compiled programs of each layout for a CartPole-v1 run of 64 agents (chunks of 8 agents x 2 episodes,
+    champion checks of 8 candidates + 1 on 150 episodes) over the test's devices, and 9 of its random genomes."""
     env = envs.make("CartPole-v1")
     resolved = settings.resolve("CartPole-v1", overrides={
         "pop": 64, "episodes": 2, "elites": 4, "eval.refill": True, "eval.skip_done": True, "eval.chunk": 8,
         "eval.episodes": 150})
-    config, params, evaluation, termination = settings.build(resolved, env)
+    config, params, evaluation, _ = settings.build(resolved, env)
     task = Task(env, mesh=default_mesh(config.pop_size))
     state = ga.init(jax.random.key(0), config, params)
-    genomes = np.asarray(state.population[:9])
-    queued, fused = (programs.for_run(config, params, evaluation, task, state, 8, 150, layout)
-                     for layout in ("queued", "fused"))
-    for run in (queued, fused):
+    runs = [programs.for_run(config, params, evaluation, task, state, 8, 150, layout) for layout in layouts]
+    for run in runs:
         run.compile()
+    return runs, np.asarray(state.population[:9])
+
+
+def test_queued_champion_returns_are_the_fused_evaluators():
+    """9 random genomes (padded to 10) x 150 episodes over 2 devices: 750 episodes per device, played in 12 calls of the
+    generation's 64-episode queue program, give `rollout.episode_returns`' returns episode by episode."""
+    (queued, fused), genomes = _champion_programs("queued", "fused")
     got, want = queued.returns(jax.random.key(5), genomes), fused.returns(jax.random.key(5), genomes)
     assert jax.device_count() == 2 and queued.capacity == 64 and got.shape == (9, 150)
     np.testing.assert_array_equal(got, want)
@@ -50,16 +55,7 @@ def test_queued_champion_returns_play_only_the_first_genomes():
     """`returns(..., first=k)` plays the episodes of the first k genomes only, in fewer calls, with the returns
     they get among all 9: the first genome's 150 episodes on device 0 in 3 calls of 64 (the 12 calls of all 9
     genomes otherwise), the first 6 (5 on device 0, 1 on device 1) in 12."""
-    env = envs.make("CartPole-v1")
-    resolved = settings.resolve("CartPole-v1", overrides={
-        "pop": 64, "episodes": 2, "elites": 4, "eval.refill": True, "eval.skip_done": True, "eval.chunk": 8,
-        "eval.episodes": 150})
-    config, params, evaluation, _ = settings.build(resolved, env)
-    state = ga.init(jax.random.key(0), config, params)
-    genomes = np.asarray(state.population[:9])
-    queued = programs.for_run(config, params, evaluation, Task(env, mesh=default_mesh(config.pop_size)), state, 8,
-                              150, "queued")
-    queued.compile()
+    (queued,), genomes = _champion_programs("queued")
     evaluate, calls = queued._evaluate, []
     queued._evaluate = lambda *args: calls.append(args) or evaluate(*args)
     every = queued.returns(jax.random.key(5), genomes)
