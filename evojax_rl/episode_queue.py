@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jax.sharding import Mesh, PartitionSpec
 
 from envs.core import Env
-from evojax_rl.lanes import episode_keys, lane_step, record, step_key
+from evojax_rl.lanes import episode_keys, lane_step, lanes_stepped, record, step_key
 from evojax_rl.policy import PolicySpec, apply, unflatten
 from evojax_rl.sharding import POP_AXIS
 
@@ -128,7 +128,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
         obs, state, genome = jax.tree.map(fresh, start(item), (obs, state, c["genome"]))
         return dict(
             next=c["next"] + jnp.sum(ended, dtype=jnp.int32),
-            computed=c["computed"] + (jnp.sum(active, dtype=jnp.int32) if skip_done else width),
+            computed=c["computed"] + lanes_stepped(active, skip_done),
             item=item, t=jnp.where(ended, 0, c["t"] + 1),
             obs=obs, state=state, genome=genome,
             ret=jnp.where(ended, 0.0, sums["ret"]), length=jnp.where(ended, 0, sums["length"]),

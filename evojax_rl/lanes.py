@@ -11,6 +11,10 @@ from envs import sparse
 from envs.core import Env
 
 
+# The fraction of the lanes in each buffer of `lane_step`'s skip of finished lanes (see there).
+SKIP_WIDTH = 0.5
+
+
 def lane_step(env: Env, skip_done: bool):
     """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
 
@@ -34,10 +38,21 @@ def lane_step(env: Env, skip_done: bool):
 
     def one(key, state, action, obs, done, params):
         ops = (key, state, action, obs, params)
-        return sparse.branch(~done, live, frozen, ops, width=0.5,
+        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH,
                              below=sparse.ONE_PASS_BELOW) if skip_done else live(ops)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
+
+
+def lanes_stepped(running: jax.Array, skip_done: bool) -> jax.Array:
+    """int32 lane-steps that one `lane_step` call computes for the running lanes `running` (bool `[lanes]`): every
+    lane without `skip_done`; with it, every lane of a one-pass batch while any runs, else the running lanes'
+    buffers with their padding. So `computed_steps` counts what the CPU did, idle lanes included, and the ratio
+    of real to computed steps is the schedule's lane utilisation."""
+    lanes = running.shape[0]
+    if not skip_done:
+        return jnp.int32(lanes)
+    return sparse.lanes_run(jnp.sum(running, dtype=jnp.int32), lanes, SKIP_WIDTH, sparse.ONE_PASS_BELOW)
 
 
 def step_key(k_step: jax.Array, t, lane) -> jax.Array:

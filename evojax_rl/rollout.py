@@ -20,7 +20,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from envs.core import Env
 from evojax_rl import episode_queue
-from evojax_rl.lanes import episode_keys, lane_step, record, step_key
+from evojax_rl.lanes import episode_keys, lane_step, lanes_stepped, record, step_key
 from evojax_rl.policy import PolicySpec, apply, unflatten
 from evojax_rl.sharding import POP_AXIS, pad_rows
 
@@ -77,7 +77,7 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
         return dict(
             c,
             t=c["t"] + 1,
-            computed=c["computed"] + (jnp.sum(alive, dtype=jnp.int32) if skip_done else lanes),
+            computed=c["computed"] + lanes_stepped(alive.reshape(-1), skip_done),
             obs=obs,
             state=state,
             done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
@@ -199,8 +199,8 @@ def evaluate(
       skip_done: step only the running lanes, every step (`lanes.lane_step`; a batch under
         `envs.sparse.ONE_PASS_BELOW` lanes steps all of them in one pass while any runs, which is cheaper there):
         for envs whose step is expensive, where it costs one trace of the step rather than one per compaction
-        level. It changes no result; `computed_steps` then counts running lanes only (the buffers' padding
-        lanes, and the finished lanes of a one-pass batch, are not counted).
+        level. It changes no result; `computed_steps` then counts the lanes the step computes
+        (`lanes.lanes_stepped`: the running lanes' buffers with their padding, or a one-pass batch's every lane).
       refill: run each device's episodes as a queue over `chunk * episodes` lanes (`evojax_rl.episode_queue`): a lane
         whose episode ends starts the next one, so no lane idles until the queue runs dry and the slowest
         episode of a chunk no longer holds up the rest. It changes no result; `compaction` is then unused and

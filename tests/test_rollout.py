@@ -58,8 +58,14 @@ def test_compaction_chunks_and_sharding_change_no_result(env_id):
     assert np.mean(lengths < lengths.max()) > 7 / 8
     compacted, masked = int(run().computed_steps.sum()), int(plain.computed_steps.sum())
     assert compacted < masked
+    # Skipping finished lanes counts the lanes it steps: 768 lanes per device step in buffers of half of them
+    # (padding included), fewer than all lanes but at least the running ones; a chunk under
+    # `sparse.ONE_PASS_BELOW` lanes steps them all while any runs, as the masked schedule does.
     skipped = run(compaction=(), skip_done=True)
-    assert int(skipped.computed_steps.sum()) == int(skipped.real_steps.sum())
+    computed = int(skipped.computed_steps.sum())
+    assert int(skipped.real_steps.sum()) < computed < masked and computed % 384 == 0
+    one_pass = run(chunk=64, compaction=(), skip_done=True)
+    assert int(one_pass.computed_steps.sum()) == int(run(chunk=64, compaction=()).computed_steps.sum())
 
 
 def test_episode_returns_split_over_devices_are_those_of_one_device():
