@@ -19,12 +19,14 @@ def lane_step(env: Env, skip_done: bool):
     """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
 
     One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
-    whole buffer. With `skip_done`, a finished lane keeps its observation and state (`envs.sparse.branch`): a
-    batch under `sparse.ONE_PASS_BELOW` lanes steps every lane in one pass while any runs, and drops the finished
-    lanes' results; a larger one steps only its running lanes, in buffers of half the lanes. Halves, not
+    whole buffer. With `skip_done`, a finished lane keeps its observation and state (`envs.sparse.branch`): only
+    the running lanes are stepped, in buffers of half the lanes (`SKIP_WIDTH`), at every batch size. Halves, not
     quarters: the LunarLander queue keeps nearly every lane running until it drains, and each buffer pays the
     step's fixed cost again (`benchmarks/bench_lunar_lander_lanes.py`, trained population: 62k against 50k real
-    env-steps/s at 256 lanes per device, the same at 2048; whole lanes: slower at 2048).
+    env-steps/s at 256 lanes per device, the same at 2048; whole lanes: slower at 2048). Nor one pass of every
+    lane under `sparse.ONE_PASS_BELOW` (the env's own branches' rule): a queue's draining lanes then cost a whole
+    batch each step; the tuned LunarLander evaluation (256 lanes per device) ran 1.2x faster in halves
+    (`benchmarks/results_lunar_lander.md`, 2026-12-21).
     """
 
     def live(ops):
@@ -38,21 +40,20 @@ def lane_step(env: Env, skip_done: bool):
 
     def one(key, state, action, obs, done, params):
         ops = (key, state, action, obs, params)
-        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH,
-                             below=sparse.ONE_PASS_BELOW) if skip_done else live(ops)
+        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH) if skip_done else live(ops)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
 
 
 def lanes_stepped(running: jax.Array, skip_done: bool) -> jax.Array:
     """int32 lane-steps that one `lane_step` call computes for the running lanes `running` (bool `[lanes]`): every
-    lane without `skip_done`; with it, every lane of a one-pass batch while any runs, else the running lanes'
-    buffers with their padding. So `computed_steps` counts what the CPU did, idle lanes included, and the ratio
-    of real to computed steps is the schedule's lane utilisation."""
+    lane without `skip_done`; with it, the running lanes' buffers with their padding. So `computed_steps` counts
+    what the CPU did, idle lanes included, and the ratio of real to computed steps is the schedule's lane
+    utilisation."""
     lanes = running.shape[0]
     if not skip_done:
         return jnp.int32(lanes)
-    return sparse.lanes_run(jnp.sum(running, dtype=jnp.int32), lanes, SKIP_WIDTH, sparse.ONE_PASS_BELOW)
+    return sparse.lanes_run(jnp.sum(running, dtype=jnp.int32), lanes, SKIP_WIDTH)
 
 
 def step_key(k_step: jax.Array, t, lane) -> jax.Array:

@@ -196,11 +196,10 @@ def evaluate(
       mesh: a 1-D `jax.sharding.Mesh` with axis `"pop"`; `pop` must divide by its size.
       compaction: shrink factors of the running-lane buffer (see `_run_compacting`); () turns compaction off.
         It changes no result, only how many masked steps are computed.
-      skip_done: step only the running lanes, every step (`lanes.lane_step`; a batch under
-        `envs.sparse.ONE_PASS_BELOW` lanes steps all of them in one pass while any runs, which is cheaper there):
+      skip_done: step only the running lanes, every step, in buffers of half the lanes (`lanes.lane_step`):
         for envs whose step is expensive, where it costs one trace of the step rather than one per compaction
         level. It changes no result; `computed_steps` then counts the lanes the step computes
-        (`lanes.lanes_stepped`: the running lanes' buffers with their padding, or a one-pass batch's every lane).
+        (`lanes.lanes_stepped`: the running lanes' buffers with their padding).
       refill: run each device's episodes as a queue over `chunk * episodes` lanes (`evojax_rl.episode_queue`): a lane
         whose episode ends starts the next one, so no lane idles until the queue runs dry and the slowest
         episode of a chunk no longer holds up the rest. It changes no result; `compaction` is then unused and

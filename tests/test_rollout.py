@@ -58,14 +58,13 @@ def test_compaction_chunks_and_sharding_change_no_result(env_id):
     assert np.mean(lengths < lengths.max()) > 7 / 8
     compacted, masked = int(run().computed_steps.sum()), int(plain.computed_steps.sum())
     assert compacted < masked
-    # Skipping finished lanes counts the lanes it steps: 768 lanes per device step in buffers of half of them
-    # (padding included), fewer than all lanes but at least the running ones; a chunk under
-    # `sparse.ONE_PASS_BELOW` lanes steps them all while any runs, as the masked schedule does.
-    skipped = run(compaction=(), skip_done=True)
-    computed = int(skipped.computed_steps.sum())
-    assert int(skipped.real_steps.sum()) < computed < masked and computed % 384 == 0
-    one_pass = run(chunk=64, compaction=(), skip_done=True)
-    assert int(one_pass.computed_steps.sum()) == int(run(chunk=64, compaction=()).computed_steps.sum())
+    # Skipping finished lanes counts the lanes it steps: the running ones in buffers of half the lanes (768 or
+    # 192 lanes per chunk here), padding included: more than the real steps, fewer than every lane's.
+    for chunk, buffer in ((256, 384), (64, 96)):
+        skipped = run(chunk=chunk, compaction=(), skip_done=True)
+        computed = int(skipped.computed_steps.sum())
+        every_lane = int(run(chunk=chunk, compaction=()).computed_steps.sum())
+        assert int(skipped.real_steps.sum()) < computed < every_lane and computed % buffer == 0
 
 
 def test_episode_returns_split_over_devices_are_those_of_one_device():
