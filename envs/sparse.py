@@ -97,12 +97,10 @@ def _where_lanes(mask, new, old):
     return jax.tree.map(lambda n, o: jnp.where(mask.reshape(-1, *[1] * (o.ndim - 1)), n, o), new, old)
 
 
-def lanes_run(count: jax.Array, axis_size: int, width: int | float = 32, below: int = 0) -> jax.Array:
-    """int32 lanes on which a batched `branch(needed, expensive, ..., width, below)` over `axis_size` lanes runs
-    `expensive` when `count` of them need it: every lane of a batch under `below` (none if no lane needs it), else
-    whole buffers, padding included. What a lane schedule built on `branch` computes, beside what it needed."""
-    if axis_size < below:
-        return jnp.where(count > 0, axis_size, 0).astype(jnp.int32)
+def lanes_run(count: jax.Array, axis_size: int, width: int | float = 32) -> jax.Array:
+    """int32 lanes on which a batched `branch(needed, expensive, ..., width)` (no `below`) over `axis_size` lanes
+    runs `expensive` when `count` of them need it: whole buffers, padding included. What a lane schedule built on
+    `branch` computes, beside what it needed."""
     per_pass = _lanes(width, axis_size)
     return (-(-count // per_pass) * per_pass).astype(jnp.int32)
 

@@ -49,7 +49,8 @@ def lanes_stepped(running: jax.Array, skip_done: bool) -> jax.Array:
     """int32 lane-steps that one `lane_step` call computes for the running lanes `running` (bool `[lanes]`): every
     lane without `skip_done`; with it, the running lanes' buffers with their padding. So `computed_steps` counts
     what the CPU did, idle lanes included, and the ratio of real to computed steps is the schedule's lane
-    utilisation."""
+    utilisation. (Under the vmap of a study's runs, whose lanes the skip buffers together, each run is counted as
+    if it ran alone.)"""
     lanes = running.shape[0]
     if not skip_done:
         return jnp.int32(lanes)

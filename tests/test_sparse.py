@@ -185,12 +185,12 @@ def test_functions_are_traced_once_also_when_nested():
     assert calls == {"inner": 1, "outer": 1, "body": 1}
 
 
-@pytest.mark.parametrize("size, lo, width, below", [(37, 0.0, 4, 0), (37, 0.0, 0.25, 0), (37, 0.9, 4, 0),
-                                                     (37, 2.0, 4, 0), (8, 0.0, 4, 16), (8, 2.0, 4, 16)])
-def test_lanes_run_counts_the_lanes_expensive_runs_on(size, lo, width, below):
+@pytest.mark.parametrize("size, lo, width", [(37, 0.0, 4), (37, 0.0, 0.25), (37, -0.45, 4), (37, 2.0, 4),
+                                              (8, 0.0, 4)])
+def test_lanes_run_counts_the_lanes_expensive_runs_on(size, lo, width):
     """`lanes_run` gives the lanes on which the batched branch evaluates `expensive`, counted here by a callback
-    that runs once per lane (buffers' padding lanes and a one-pass batch's unneeded lanes included)."""
-    x = jnp.linspace(lo, 1.0 + lo, size)  # lo 2.0: every lane needs it; 0.9: a few do not
+    that runs once per lane (the buffers' padding lanes included)."""
+    x = jnp.linspace(lo, 1.0 + lo, size)  # lo 0.0: half the lanes need it; -0.45: a few; 2.0: all
     calls = []
 
     def counted(o):
@@ -198,6 +198,6 @@ def test_lanes_run_counts_the_lanes_expensive_runs_on(size, lo, width, below):
         return jnp.abs(o)
 
     jax.block_until_ready(jax.jit(jax.vmap(lambda xi: sparse.branch(xi >= 0.5, counted, lambda o: -o, xi,
-                                                                    width=width, below=below)))(x))
+                                                                    width=width)))(x))
     needed = int(jnp.sum(x >= 0.5))
-    assert 0 < needed and len(calls) == int(sparse.lanes_run(jnp.int32(needed), size, width, below)) >= needed
+    assert 0 < needed and len(calls) == int(sparse.lanes_run(jnp.int32(needed), size, width)) >= needed
