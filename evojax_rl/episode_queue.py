@@ -81,6 +81,28 @@ def population_queue(key: jax.Array, agents: int, episodes: int, chunk: int, com
     return jax.tree.map(lambda *xs: jnp.concatenate(xs), *shares)
 
 
+def padded(queue: Queue, devices: int, capacity: int) -> Queue:
+    """`queue` (each device's share of equal length, back to back) with every share padded to `capacity` items by
+    copies of its first, which are never played (`count` is unchanged). One queue program of that many items then
+    serves both a generation and a champion check of more episodes than a generation has, in one call."""
+    def pad(x):
+        shares = x.reshape(devices, -1, *x.shape[1:])
+        fill = jnp.broadcast_to(shares[:, :1], (devices, capacity - shares.shape[1], *x.shape[1:]))
+        return jnp.concatenate([shares, fill], axis=1).reshape(devices * capacity, *x.shape[1:])
+
+    return queue.replace(agent=pad(queue.agent), reset_key=pad(queue.reset_key), step_key=pad(queue.step_key),
+                         lane=pad(queue.lane))
+
+
+def unpadded(sums: dict, devices: int, items: int) -> dict:
+    """Per-item sums of a `padded` queue (leaves `[devices * capacity, ...]`) cut back to each device's first
+    `items` (leaves `[devices * items, ...]`)."""
+    def cut(x):
+        return x.reshape(devices, -1, *x.shape[1:])[:, :items].reshape(devices * items, *x.shape[1:])
+
+    return {k: cut(v) for k, v in sums.items()}
+
+
 def per_agent(sums: dict, agents: int, episodes: int) -> tuple[jax.Array, ...]:
     """Per-item sums of a queue of `agents` x `episodes` items (agent after agent) -> (returns `[agents, episodes]`,
     length sums `[agents]`, observation extremes `[agents, O]` x 2)."""

@@ -107,12 +107,18 @@ class Queued:
             raise ValueError(f"eval.candidates: {candidates} is not allowed; allowed: < pop ({config.pop_size})")
         lanes = episode_queue.lanes(config.pop_size, evaluation.episodes, evaluation.chunk, self.devices)
         env_params = task.env.default_params if task.env_params is None else task.env_params
-        self.capacity = local * evaluation.episodes  # items per device and call
+        items = local * evaluation.episodes  # a generation's episodes per device
+        # Items per device and call: room for a champion check's episodes too, so that its candidates play in one
+        # call, where each call lasts as long as its longest episode (LunarLander's tuned check of 9 x 100
+        # episodes: 500 per device, which took two calls of a generation's 384 and then 116 for a whole call's
+        # time). The generation's queue is padded to it; the padding costs its resets only.
+        self.capacity = max(items, -(-(candidates + 1) // self.devices) * episodes)
 
         def prepare(s):
             k_eval, s = split_key(s)
             queue = episode_queue.population_queue(k_eval, config.pop_size, evaluation.episodes, evaluation.chunk,
                                                    evaluation.common_episodes, self.devices)
+            queue = episode_queue.padded(queue, self.devices, self.capacity)
             return s, queue, horizon(evaluation, s.generation, config.generations, task.env.time_limit)
 
         def evaluate(queue, genomes, step_cap):
@@ -121,6 +127,7 @@ class Queued:
                                              horizon=step_cap, shaping=task.shaping, skip_done=evaluation.skip_done)
 
         def tell(s, sums, computed, p):
+            sums = episode_queue.unpadded(sums, self.devices, items)
             stats = rollout_stats(*episode_queue.per_agent(sums, config.pop_size, evaluation.episodes), computed,
                                   evaluation.episodes)
             return finish(s, stats, config, p, task)
@@ -152,35 +159,21 @@ class Queued:
                                              (jax.random.key(0), candidates_shape, jnp.int32(0)), closed_over,
                                              **shardings[3]))
 
-    def _calls(self, n: int):
-        """How `returns` lays out the episodes of `n` genomes, `capacity` per device and call: (genomes per device,
-        episodes per device, each call's first episode `[calls]`)."""
-        per_device = -(-n // self.devices)
-        items = per_device * self.episodes
-        return per_device, items, np.arange(0, items, self.capacity)
-
     def _champion_inputs(self, key, genomes, first):
-        """The queue of each of `returns`' calls (a tuple; leaves `[devices * capacity]`) and the genome table they
-        index (`[pop, D]`: each device's candidates in the first rows of its share). Each call's `count` covers
-        the episodes of the first `first` (int32 scalar) genomes only."""
-        devices, capacity = self.devices, self.capacity
+        """The queue of `returns`' one call (leaves `[devices * capacity]`) and the genome table it indexes
+        (`[pop, D]`: each device's candidates in the first rows of its share). Its `count` covers the episodes of
+        the first `first` (int32 scalar) genomes only."""
+        devices = self.devices
         padded, _ = pad_rows(genomes, devices)
-        per_device, items, starts = self._calls(genomes.shape[0])
+        per_device = padded.shape[0] // devices
         chunk = returns_chunk(self.evaluation.chunk, self.episodes)
         queue = episode_queue.population_queue(key, padded.shape[0], self.episodes, chunk, True, devices)
         rows = self.config.pop_size // devices
         table = jnp.zeros((devices, rows, padded.shape[1]), jnp.float32)
         table = table.at[:, :per_device].set(padded.reshape(devices, per_device, -1)).reshape(-1, padded.shape[1])
-        # Call c plays items starts[c] .. + capacity of each device (past the end: copies of the first, not played).
-        offsets = starts[:, None] + np.arange(capacity)[None]
-        take = np.where(offsets < items, offsets, 0)[:, None, :] + (np.arange(devices) * items)[None, :, None]
-        take = take.reshape(len(starts), devices * capacity)
         played = jnp.clip(first - jnp.arange(devices) * per_device, 0, per_device) * self.episodes  # [devices]
-        calls = tuple(episode_queue.Queue(agent=queue.agent[t], reset_key=queue.reset_key[t],
-                                          step_key=queue.step_key[t], lane=queue.lane[t],
-                                          count=jnp.clip(played - start, 0, capacity).astype(jnp.int32))
-                      for t, start in zip(take, starts))
-        return calls, table
+        queue = episode_queue.padded(queue.replace(count=played.astype(jnp.int32)), devices, self.capacity)
+        return queue, table
 
     def compile(self) -> None:
         """Compiles the four programs, side by side."""
@@ -193,28 +186,19 @@ class Queued:
         return self._tell(state, sums, computed, params)
 
     def returns(self, key: jax.Array, genomes: np.ndarray, first: Optional[int] = None) -> np.ndarray:
-        """`[first, episodes]` returns of the first `first` (default: all) of `genomes [n, D]` on the episodes
-        `rollout.episode_returns` gives them, played by the generation's evaluation program, `capacity` episodes
-        per device and call. The other genomes' episodes are not played: a call whose devices all have none is
-        skipped."""
+        """`[first, episodes]` returns of the first `first` (default: all) of `genomes [candidates + 1, D]` on the
+        episodes `rollout.episode_returns` gives them, played in one call of the generation's evaluation program
+        (its `capacity` holds them all). The other genomes' episodes are not played."""
         n = genomes.shape[0]
         first = n if first is None else first
-        # The calls' queues come laid out for the evaluation program: no eager indexing or re-layout here, each
-        # of which would compile an op-by-op program on its first use in a process.
-        calls, table = self._inputs(key, jnp.asarray(genomes), jnp.int32(first))
-        step_cap = jnp.int32(self.task.env.time_limit)
-        played = [[] for _ in range(self.devices)]
-        for queue in calls:
-            counts = to_host(queue.count)
-            if not counts.any():
-                break  # the first genomes' episodes come first: no later call plays any
-            sums, _ = self._evaluate(queue, table, step_cap)
-            ret = to_host(sums["ret"]).reshape(self.devices, self.capacity)
-            for device, count in enumerate(counts):
-                played[device].append(ret[device, :count])
+        # The queue comes laid out for the evaluation program: no eager indexing or re-layout here, each of which
+        # would compile an op-by-op program on its first use in a process.
+        queue, table = self._inputs(key, jnp.asarray(genomes), jnp.int32(first))
+        sums, _ = self._evaluate(queue, table, jnp.int32(self.task.env.time_limit))
+        per_device = -(-n // self.devices)
+        ret = to_host(sums["ret"]).reshape(self.devices, self.capacity)[:, :per_device * self.episodes]
         # Each device's genomes one after another, device after device; the first `first` of them were played.
-        per_device = [np.concatenate(p).reshape(-1, self.episodes) for p in played]
-        return np.concatenate(per_device)[:first]
+        return ret.reshape(-1, self.episodes)[:first]
 
 
 def for_run(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,

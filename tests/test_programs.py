@@ -42,28 +42,29 @@ def _champion_programs(*layouts: str):
 
 
 def test_queued_champion_returns_are_the_fused_evaluators():
-    """9 random genomes (padded to 10) x 150 episodes over 2 devices: 750 episodes per device, played in 12 calls of the
-    generation's 64-episode queue program, give `rollout.episode_returns`' returns episode by episode."""
+    """9 random genomes (padded to 10) x 150 episodes over 2 devices: 750 episodes per device, played in one call of
+    the generation's queue program (its capacity raised from a generation's 64 episodes to hold them), give
+    `rollout.episode_returns`' returns episode by episode."""
     (queued, fused), genomes = _champion_programs("queued", "fused")
     got, want = queued.returns(jax.random.key(5), genomes), fused.returns(jax.random.key(5), genomes)
-    assert jax.device_count() == 2 and queued.capacity == 64 and got.shape == (9, 150)
+    assert jax.device_count() == 2 and queued.capacity == 750 and got.shape == (9, 150)
     np.testing.assert_array_equal(got, want)
     assert len(np.unique(got)) > 20  # random agents: varied episodes, so a misplaced episode would show
 
 
 def test_queued_champion_returns_play_only_the_first_genomes():
-    """`returns(..., first=k)` plays the episodes of the first k genomes only, in fewer calls, with the returns
-    they get among all 9: the first genome's 150 episodes on device 0 in 3 calls of 64 (the 12 calls of all 9
-    genomes otherwise), the first 6 (5 on device 0, 1 on device 1) in 12."""
+    """`returns(..., first=k)` plays the episodes of the first k genomes only, in one call, with the returns they
+    get among all 9: the first genome's 150 episodes on device 0 and none on device 1, the first 6 (5 on device
+    0, 1 on device 1) 750 and 150."""
     (queued,), genomes = _champion_programs("queued")
-    evaluate, calls = queued._evaluate, []
-    queued._evaluate = lambda *args: calls.append(args) or evaluate(*args)
+    evaluate, counts = queued._evaluate, []
+    queued._evaluate = lambda queue, *args: counts.append(np.asarray(queue.count)) or evaluate(queue, *args)
     every = queued.returns(jax.random.key(5), genomes)
     played = {}
     for first in (1, 6):
-        calls.clear()
+        counts.clear()
         returns = queued.returns(jax.random.key(5), genomes, first=first)
-        played[first] = len(calls), returns
-    assert jax.device_count() == 2 and (played[1][0], played[6][0]) == (3, 12)
+        played[first] = [c.tolist() for c in counts], returns
+    assert jax.device_count() == 2 and (played[1][0], played[6][0]) == ([[150, 0]], [[750, 150]])
     np.testing.assert_array_equal(played[1][1], every[:1])
     np.testing.assert_array_equal(played[6][1], every[:6])
