@@ -340,6 +340,7 @@ def cmd_run(args) -> int:
         "compile_cache": result.compile_cache,
         "compile_cache_dir": None if cache_dir is None else str(cache_dir),
         "run_s": round(result.run_s, 3),
+        "check_s": round(result.check_s, 3),
         "wall_s": round(wall, 3),
         "env_steps_per_s": round(result.env_steps / max(result.run_s, 1e-9), 1),
         "platform": _platform(mesh),

@@ -105,6 +105,8 @@ class Result:
       compile_cache: what the persistent compilation cache did for this run's programs: "off", "hit", "miss" or
         "partial" (`compile_cache.CacheUse.status`).
       env_steps: real env steps of the training generations (evaluation episodes excluded).
+      check_s: seconds of `run_s` spent in target checks (a checked generation's `check_s` in `history`), whose
+        episodes `env_steps` does not count.
     """
 
     state: GAState
@@ -117,6 +119,7 @@ class Result:
     run_s: float
     env_steps: int
     compile_cache: str = "off"
+    check_s: float = 0.0
 
 
 def evolve(
@@ -191,9 +194,12 @@ def evolve(
         best_so_far, since_best = _record_best(metrics["best"], best_so_far, since_best)
         elapsed = time.perf_counter() - start
         if termination.checks_target(generation, metrics["best"]):
+            check_start = time.perf_counter()
             score = best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
                                     termination.candidates)[1]
             stop_reason = "target" if score >= termination.target else None
+            # In the history (and so in checkpoints) after the loggers saw the generation: the check came later.
+            metrics["check_s"] = time.perf_counter() - check_start
         # Process 0 decides, so that no process of a multi-process run stops a generation before the others.
         if stop_reason is None and termination.time_budget and hosts.agree(elapsed >= termination.time_budget):
             stop_reason = "time_budget"
@@ -211,7 +217,8 @@ def evolve(
     champion, score, std = best_candidate(run.returns, final_key, evaluated, state, termination.candidates)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
-                  env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status)
+                  env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status,
+                  check_s=sum(m.get("check_s", 0.0) for m in history))
 
 
 def _record_best(best: float, best_so_far: float, since_best: int) -> tuple[float, int]:

@@ -34,3 +34,6 @@ def test_target_checks_run_on_every_kth_generation_only(monkeypatch):
     assert all(g % 4 == 0 for g in fourth) and fourth[-1] == len(fourth_run.history) - 1
     assert [m["best"] for m in fourth_run.history[:len(every_run.history)]] == [m["best"] for m in every_run.history]
     assert fourth == [m["generation"] for m in fourth_run.history if m["best"] >= 500.0 and m["generation"] % 4 == 0]
+    # Each check's seconds are in its generation's history entry, and their sum is the run's `check_s`.
+    assert [m["generation"] for m in fourth_run.history if "check_s" in m] == fourth
+    assert 0.0 < fourth_run.check_s == sum(m.get("check_s", 0.0) for m in fourth_run.history) < fourth_run.run_s
