@@ -5,8 +5,8 @@ Two layouts, with the same results:
 * `Fused`: a generation is one program (evaluation and `tell`), and the champion check its own evaluation program;
   two copies of the env step, compiled side by side.
 * `Queued` (with `eval.refill`): the generation's evaluation is a queue program (`evojax_rl.episode_queue`) that
-  the champion check reuses, feeding it the candidates' episodes a generation's worth at a time, so the env step
-  is traced and compiled once. For LunarLander, whose step dominates compilation, that halves it.
+  the champion check reuses, feeding it all the candidates' episodes in one call (the program is sized for them),
+  so the env step is traced and compiled once. For LunarLander, whose step dominates compilation, that halves it.
 """
 
 from __future__ import annotations
