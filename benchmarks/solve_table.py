@@ -1,12 +1,12 @@
 """The README's results table: `evojax-rl run ENV --seed S` then `evojax-rl eval RUN --gym --episodes 100`.
 
 Runs the real CLI in subprocesses (as users run it) for every env x seed (and the `paper` preset), and prints a
-markdown table of Gymnasium scores, env steps and times (compile + run from `summary.json`, and the run command's
-wall-clock, compilation included). `--cold` gives every run an empty compile cache folder of its own, so each
-pays the whole compilation, as on a new machine; `--warm` gives each env and preset a cache folder of its own that
-a one-generation run of the preset (`--time-budget`, not in the table) fills first, so every seed starts as on a
-machine that ran the preset before; otherwise runs share the user's cache. `--set KEY=VALUE` (repeatable) is
-passed to every run, to table a candidate change to a preset before adopting it.
+markdown table of Gymnasium scores, env steps and times (compile + run from `summary.json`, with the run's seconds
+in target checks, and the run command's wall-clock, compilation included). `--cold` gives every run an empty compile
+cache folder of its own, so each pays the whole compilation, as on a new machine; `--warm` gives each env and preset
+a cache folder of its own that a one-generation run of the preset (`--time-budget`, not in the table) fills first,
+so every seed starts as on a machine that ran the preset before; otherwise runs share the user's cache. `--set
+KEY=VALUE` (repeatable) is passed to every run, to table a candidate change to a preset before adopting it.
 
     python benchmarks/solve_table.py [--envs CartPole-v1 MountainCar-v0] [--seeds 0 1 2 3 4] [--out runs/table]
                                      [--presets tuned paper] [--cold | --warm] [--set KEY=VALUE ...]
@@ -45,7 +45,7 @@ def main() -> None:
                             help="a compile cache folder per env and preset, filled before its first seed")
     args = parser.parse_args()
     print("| env | preset | seed | Gymnasium mean ± std (100 episodes) | JAX mean | generations (stop) | "
-          "env steps (rate) | compile (cache) + run s | whole command s |")
+          "env steps (rate) | compile (cache) + run s (of it checks) | whole command s |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.envs:
         for preset in args.presets:
@@ -79,7 +79,8 @@ def _table_row(args, env_id: str, preset: str, seed: int, warm_folder) -> None:
     print(f"| {env_id} | {preset} | {seed} | {result['mean_return']:.2f} ± {result['std_return']:.2f} | "
           f"{result['jax']['mean_return']:.2f} | {run['generations_run']} ({run['stop_reason']}) | "
           f"{run['env_steps'] / 1e6:.1f}M ({run['env_steps_per_s'] / 1e3:.1f}k/s) | "
-          f"{run['compile_s']:.0f} ({run['compile_cache']}) + {run['run_s']:.0f} | {wall:.0f} |", flush=True)
+          f"{run['compile_s']:.0f} ({run['compile_cache']}) + {run['run_s']:.0f} ({run['check_s']:.0f}) | "
+          f"{wall:.0f} |", flush=True)
 
 
 if __name__ == "__main__":
