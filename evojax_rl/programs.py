@@ -103,7 +103,8 @@ class Queued:
         self.devices = 1 if task.mesh is None else task.mesh.size
         self.config, self.evaluation, self.task, self.episodes = config, evaluation, task, episodes
         local = config.pop_size // self.devices
-        if -(-(candidates + 1) // self.devices) > local:
+        self._per_device = -(-(candidates + 1) // self.devices)  # a check's genomes per device (rows padded)
+        if self._per_device > local:
             raise ValueError(f"eval.candidates: {candidates} is not allowed; allowed: < pop ({config.pop_size})")
         lanes = episode_queue.lanes(config.pop_size, evaluation.episodes, evaluation.chunk, self.devices)
         env_params = task.env.default_params if task.env_params is None else task.env_params
@@ -112,7 +113,7 @@ class Queued:
         # call, where each call lasts as long as its longest episode (LunarLander's tuned check of 9 x 100
         # episodes: 500 per device, which took two calls of a generation's 384 and then 116 for a whole call's
         # time). The generation's queue is padded to it; the padding costs its resets only.
-        self.capacity = max(items, -(-(candidates + 1) // self.devices) * episodes)
+        self.capacity = max(items, self._per_device * episodes)
 
         def prepare(s):
             k_eval, s = split_key(s)
@@ -163,9 +164,8 @@ class Queued:
         """The queue of `returns`' one call (leaves `[devices * capacity]`) and the genome table it indexes
         (`[pop, D]`: each device's candidates in the first rows of its share). Its `count` covers the episodes of
         the first `first` (int32 scalar) genomes only."""
-        devices = self.devices
+        devices, per_device = self.devices, self._per_device
         padded, _ = pad_rows(genomes, devices)
-        per_device = padded.shape[0] // devices
         chunk = returns_chunk(self.evaluation.chunk, self.episodes)
         queue = episode_queue.population_queue(key, padded.shape[0], self.episodes, chunk, True, devices)
         rows = self.config.pop_size // devices
@@ -195,8 +195,7 @@ class Queued:
         # would compile an op-by-op program on its first use in a process.
         queue, table = self._inputs(key, jnp.asarray(genomes), jnp.int32(first))
         sums, _ = self._evaluate(queue, table, jnp.int32(self.task.env.time_limit))
-        per_device = -(-n // self.devices)
-        ret = to_host(sums["ret"]).reshape(self.devices, self.capacity)[:, :per_device * self.episodes]
+        ret = to_host(sums["ret"]).reshape(self.devices, self.capacity)[:, :self._per_device * self.episodes]
         # Each device's genomes one after another, device after device; the first `first` of them were played.
         return ret.reshape(-1, self.episodes)[:first]
 
