@@ -63,7 +63,8 @@ class Termination:
       check_every: the target is checked on generations 0, K, 2K, ... only (a check plays `candidates + 1`
         agents' `eval_episodes` episodes to pick the winner and the winner's own `eval_episodes` to score it, on
         LunarLander about a generation's time).
-      eval_episodes: episodes of the target check and of the final champion evaluation.
+      eval_episodes: episodes of the target check and of the final champion evaluation (a run stopped by its
+        target keeps the passing check's winner and score, without a final evaluation).
       candidates: how many of the generation's fittest agents (by training fitness) are re-evaluated on
         `eval_episodes` fresh episodes for those checks, beside the best genome so far.
     """
@@ -95,8 +96,10 @@ class Result:
 
     Attributes:
       state: the final `GAState`.
-      champion: `[D]` float32 numpy genome, the best of the candidates re-evaluated at the end.
-      champion_score: its mean return over `termination.eval_episodes` fresh episodes.
+      champion: `[D]` float32 numpy genome: after a target stop the winner of the check that passed, otherwise
+        the best of the candidates re-evaluated at the end (`best_candidate`).
+      champion_score: its mean return over `termination.eval_episodes` fresh episodes (at least the target after a
+        target stop).
       champion_std: the standard deviation of those returns.
       history: one metrics dict per generation (plain Python numbers).
       stop_reason: "generations", "target", "time_budget" or "stagnation".
@@ -181,6 +184,12 @@ def evolve(
     for metrics in history:
         best_so_far, since_best = _record_best(metrics["best"], best_so_far, since_best)
     start = time.perf_counter() - init_state.run_s
+
+    def check(generation):
+        return best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
+                              termination.candidates)
+
+    checked = None
     if snapshot_fn is not None and not resumed:
         snapshot_fn(Snapshot(state, evaluated, [], 0.0, None))
     for generation in range(len(history), termination.generations if stop_reason is None else 0):
@@ -195,9 +204,8 @@ def evolve(
         elapsed = time.perf_counter() - start
         if termination.checks_target(generation, metrics["best"]):
             check_start = time.perf_counter()
-            score = best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
-                                    termination.candidates)[1]
-            stop_reason = "target" if score >= termination.target else None
+            checked = check(generation)
+            stop_reason = "target" if checked[1] >= termination.target else None
             # In the history (and so in checkpoints) after the loggers saw the generation: the check came later.
             metrics["check_s"] = time.perf_counter() - check_start
         # Process 0 decides, so that no process of a multi-process run stops a generation before the others.
@@ -213,8 +221,13 @@ def evolve(
             break
     run_s = time.perf_counter() - start
 
-    final_key = jax.random.fold_in(key_eval, termination.generations)
-    champion, score, std = best_candidate(run.returns, final_key, evaluated, state, termination.candidates)
+    if stop_reason == "target":
+        # The champion is the agent that passed the check, scored on its own fresh episodes; a run resumed from
+        # its final snapshot replays that check (same key, same agents), so it reports the same champion.
+        champion, score, std = checked if checked is not None else check(len(history) - 1)
+    else:
+        final_key = jax.random.fold_in(key_eval, termination.generations)
+        champion, score, std = best_candidate(run.returns, final_key, evaluated, state, termination.candidates)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
                   env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status,

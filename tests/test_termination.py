@@ -3,30 +3,36 @@
 import envs
 from evojax_rl import settings, trainer
 
+_BEST_CANDIDATE = trainer.best_candidate
 
-def _checks(monkeypatch, check_every: int) -> tuple[list[int], trainer.Result]:
-    """(generations whose champion check ran, the run) of a small CartPole-v1 run to the maximal return, 500."""
+
+def _run(check_every: int, **kwargs) -> trainer.Result:
+    """A small CartPole-v1 run to the maximal return, 500, checked every `check_every` generations."""
     env = envs.make("CartPole-v1")
     resolved = settings.resolve("CartPole-v1", overrides={
         "pop": 64, "generations": 40, "episodes": 2, "elites": 4, "eval.episodes": 20, "termination.target": 500.0,
         "termination.check_every": check_every})
     config, params, evaluation, termination = settings.build(resolved, env)
-    seen, checked = [], []
-    original = trainer.best_candidate
+    return trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=0, **kwargs)
+
+
+def _checks(monkeypatch, check_every: int) -> tuple[list[int], list[tuple], trainer.Result]:
+    """(generations whose champion check ran, each check's (genome, score, std), the run) of `_run`."""
+    seen, checked, results = [], [], []
 
     def recording(*args):
         checked.append(seen[-1])
-        return original(*args)
+        results.append(_BEST_CANDIDATE(*args))
+        return results[-1]
 
     monkeypatch.setattr(trainer, "best_candidate", recording)
-    result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=0,
-                            progress_fn=lambda g, m: seen.append(g))
-    return checked[:-1], result  # the last call picks the final champion
+    result = _run(check_every, progress_fn=lambda g, m: seen.append(g))
+    return checked, results, result
 
 
 def test_target_checks_run_on_every_kth_generation_only(monkeypatch):
-    every, every_run = _checks(monkeypatch, 1)
-    fourth, fourth_run = _checks(monkeypatch, 4)
+    every, _, every_run = _checks(monkeypatch, 1)
+    fourth, _, fourth_run = _checks(monkeypatch, 4)
     assert every_run.stop_reason == fourth_run.stop_reason == "target"
     reached = [m["generation"] for m in every_run.history if m["best"] >= 500.0]
     assert every == reached and len(every) >= 1
@@ -37,3 +43,20 @@ def test_target_checks_run_on_every_kth_generation_only(monkeypatch):
     # Each check's seconds are in its generation's history entry, and their sum is the run's `check_s`.
     assert [m["generation"] for m in fourth_run.history if "check_s" in m] == fourth
     assert 0.0 < fourth_run.check_s == sum(m.get("check_s", 0.0) for m in fourth_run.history) < fourth_run.run_s
+
+
+def test_a_target_stop_keeps_the_passing_checks_winner(monkeypatch):
+    """The champion of a run stopped by its target is the agent that passed the check, with the check's score
+    (no final evaluation after it), and a run resumed from its final snapshot reports the same champion."""
+    checked, results, result = _checks(monkeypatch, 1)
+    assert result.stop_reason == "target"
+    assert checked == [m["generation"] for m in result.history if m["best"] >= 500.0]  # no call after the checks
+    genome, score, std = results[-1]
+    assert result.champion_score == score >= 500.0 and result.champion_std == std
+    assert (result.champion == genome).all()
+    monkeypatch.undo()
+    snapshots = []
+    _run(1, snapshot_fn=snapshots.append)
+    resumed = _run(1, init_state=snapshots[-1])
+    assert snapshots[-1].stop_reason == "target" and resumed.history == snapshots[-1].history
+    assert (resumed.champion == result.champion).all() and resumed.champion_score == result.champion_score
