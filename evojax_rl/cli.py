@@ -183,13 +183,16 @@ def _progress(termination, done: int, quiet: bool):
     from tqdm import tqdm
 
     bar = tqdm(total=termination.generations, initial=done, unit="gen", file=sys.stderr, dynamic_ncols=True)
-    last = [time.perf_counter()]
+    last = [time.perf_counter(), {}]  # the time of the last call and the metrics it showed
     evaluating = f"evaluating the champion on {termination.eval_episodes} episodes"
 
     def update(generation, metrics):
         now = time.perf_counter()
-        rate = metrics["real_steps"] / max(now - last[0], 1e-9)
-        last[0] = now
+        # The time since the last call includes the target check after that generation, if one ran: its `check_s`,
+        # which the trainer adds to that generation's metrics after this bar has shown them.
+        seconds = now - last[0] - last[1].get("check_s", 0.0)
+        rate = metrics["real_steps"] / max(seconds, 1e-9)
+        last[:] = [now, metrics]
         last_one = generation + 1 == termination.generations
         bar.set_description_str(evaluating if last_one or termination.checks_target(generation, metrics["best"])
                                 else "")

@@ -114,3 +114,22 @@ def test_envs_and_presets_list(capsys):
     assert "CartPole-v1" in listed and "MountainCar-v0" in listed
     assert main(["presets"]) == 0
     assert "paper" in capsys.readouterr().out
+
+
+def test_progress_rate_leaves_out_the_target_checks_time(monkeypatch):
+    """The bar's env-steps/s of a generation after a checked one counts the generation's own time, not the check's
+    (whose `check_s` the trainer adds to the checked generation's metrics after the bar has shown them)."""
+    import types
+
+    from evojax_rl import cli, trainer
+
+    clock = iter([0.0, 1.0, 5.0])  # the bar made at 0 s; generation 0 shown at 1 s, generation 1 at 5 s
+    monkeypatch.setattr(cli, "time", types.SimpleNamespace(perf_counter=lambda: next(clock)))
+    bar, update = cli._progress(trainer.Termination(generations=2, target=1.0), 0, quiet=False)
+    first = {"best": 2.0, "mean": 0.0, "real_steps": 1000.0}
+    update(0, first)
+    assert bar.postfix.endswith("steps_s=1e+03")
+    first["check_s"] = 3.0  # the check after generation 0 took 3 of the 4 s before generation 1 was shown
+    update(1, {"best": 0.0, "mean": 0.0, "real_steps": 1000.0})
+    assert bar.postfix.endswith("steps_s=1e+03")
+    bar.close()
