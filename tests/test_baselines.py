@@ -101,6 +101,7 @@ def test_comparison_resumes_and_writes_its_report(tmp_path, monkeypatch):
     rows = list(csv.DictReader(open(tmp_path / "vs-rl.csv")))
     assert len(rows) == 4 and rows[0]["steps_to_threshold"] == "2000"
     table = (tmp_path / "vs-rl.md").read_text()
+    assert "Written by `evojax-rl experiment vs-rl` on this machine, from every run saved in the folder" in table
     assert "| CartPole-v1 (≥ 475) | ga | 2 / 2 | 4 | 2,000 | 500 | 1.0 | 3,000 | 2.0 | 499.0 ± 1.0 |" in table
     assert (tmp_path / "vs-rl.png").stat().st_size > 10_000
 

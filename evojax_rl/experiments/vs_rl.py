@@ -123,7 +123,9 @@ def _cell(value, spec: str) -> str:
 
 def write_summary(path: Path, curves: list[Curve], command: str, machine: str) -> None:
     """The markdown table of `summary`, with how it was measured."""
-    lines = ["# The GA against PPO, DQN and A2C", "", f"`{command}` on {machine}.", "",
+    lines = ["# The GA against PPO, DQN and A2C", "",
+             f"Written by `{command}` on {machine}, from every run saved in the folder (also those of earlier "
+             "invocations, which it does not train again).", "",
              "| env | method | reached / runs | parallel | env steps to threshold | parallel time steps | "
              "seconds to threshold | budget (env steps) | compile or setup s | Gymnasium mean ± std |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
