@@ -186,6 +186,7 @@ def evolve(
     start = time.perf_counter() - init_state.run_s
 
     def check(generation):
+        """`best_candidate` on generation `generation`'s key (`termination.generations`: the final evaluation's)."""
         return best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
                               termination.candidates)
 
@@ -226,8 +227,7 @@ def evolve(
         # its final snapshot replays that check (same key, same agents), so it reports the same champion.
         champion, score, std = checked if checked is not None else check(len(history) - 1)
     else:
-        final_key = jax.random.fold_in(key_eval, termination.generations)
-        champion, score, std = best_candidate(run.returns, final_key, evaluated, state, termination.candidates)
+        champion, score, std = check(termination.generations)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
                   env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status,
