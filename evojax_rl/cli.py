@@ -174,17 +174,16 @@ def _flag_overrides(args) -> dict:
     return {key: value for key, value in pairs.items() if value is not None}
 
 
-def _progress(termination, done: int, quiet: bool):
-    """A tqdm bar (stderr) from generation `done` on, showing best/mean fitness and real env-steps/s, and saying
-    when the champion is being evaluated after a generation (a target check, or the run's end); a no-op with
-    --quiet."""
+def _progress(total: int, done: int, quiet: bool):
+    """A tqdm bar (stderr) of `total` generations from generation `done` on, showing best/mean fitness and real
+    env-steps/s, and what the run does between generations (the trainer's `status_fn` lines, such as a champion
+    evaluation): `(bar, progress_fn, status_fn)`; no-ops with --quiet."""
     if quiet:
-        return None, lambda g, m: None
+        return None, lambda g, m: None, lambda line: None
     from tqdm import tqdm
 
-    bar = tqdm(total=termination.generations, initial=done, unit="gen", file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(total=total, initial=done, unit="gen", file=sys.stderr, dynamic_ncols=True)
     last = [time.perf_counter(), {}]  # the time of the last call and the metrics it showed
-    evaluating = f"evaluating the champion on {termination.eval_episodes} episodes"
 
     def update(generation, metrics):
         now = time.perf_counter()
@@ -193,13 +192,11 @@ def _progress(termination, done: int, quiet: bool):
         seconds = now - last[0] - last[1].get("check_s", 0.0)
         rate = metrics["real_steps"] / max(seconds, 1e-9)
         last[:] = [now, metrics]
-        last_one = generation + 1 == termination.generations
-        bar.set_description_str(evaluating if last_one or termination.checks_target(generation, metrics["best"])
-                                else "")
+        bar.set_description_str("", refresh=False)  # a status line holds until the next generation
         bar.set_postfix(best=f"{metrics['best']:.1f}", mean=f"{metrics['mean']:.1f}", steps_s=f"{rate:.3g}")
         bar.update(1)
 
-    return bar, update
+    return bar, update, bar.set_description_str
 
 
 def _platform(mesh) -> dict:
@@ -301,7 +298,7 @@ def cmd_run(args) -> int:
         if snapshot is None:
             run_dir.write_config(out, env_id, resolved)
         loggers.append(run_dir.LogWriter(out, snapshot.history if snapshot else ()))
-    bar, progress = _progress(termination, done, quiet)
+    bar, progress, status = _progress(termination.generations, done, quiet)
     if args.tensorboard is not None and writer:
         from evojax_rl.tensorboard_log import TensorBoardLog
 
@@ -316,7 +313,8 @@ def cmd_run(args) -> int:
                              saved_at=snapshot.run_s if snapshot else None)
     try:
         result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=resolved["seed"],
-                                progress_fn=on_generation, init_state=snapshot, snapshot_fn=saver, mesh=mesh)
+                                progress_fn=on_generation, status_fn=status, init_state=snapshot, snapshot_fn=saver,
+                                mesh=mesh)
     finally:
         for logger in loggers:
             logger.close()

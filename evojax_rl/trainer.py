@@ -3,9 +3,10 @@
 
 `evolve` is the library's high-level entry point. It reports each generation to an optional
 `progress_fn(generation, metrics)` (brax-style), so callers log or draw progress bars without the loop printing
-anything itself, and hands an optional `snapshot_fn` the run's `Snapshot` after each generation, which
-`evojax_rl.checkpoint` saves and `evolve(..., init_state=snapshot)` continues bit-identically. Compile time and run
-time are measured separately.
+anything itself, tells an optional `status_fn(line)` when it evaluates the champion between or after the
+generations (seconds with no generation to show), and hands an optional `snapshot_fn` the run's `Snapshot` after
+each generation, which `evojax_rl.checkpoint` saves and `evolve(..., init_state=snapshot)` continues
+bit-identically. Compile time and run time are measured separately.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from evojax_rl.schema import setting
 from evojax_rl.sharding import default_mesh, to_host
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
+StatusFn = Callable[[str], None]
 
 
 @dataclasses.dataclass
@@ -136,6 +138,7 @@ def evolve(
     env_params=None,
     shaping: Optional[Shaping] = None,
     progress_fn: Optional[ProgressFn] = None,
+    status_fn: Optional[StatusFn] = None,
     init_state: Optional[Snapshot] = None,
     snapshot_fn: Optional[Callable[[Snapshot], None]] = None,
     mesh="auto",
@@ -145,6 +148,9 @@ def evolve(
 
     `evaluation` (default `EvalConfig()`) says how each generation is evaluated; `termination` (default: run
     `config.generations`) when to stop and how the champion is picked.
+
+    `status_fn(line)`, if given, is called with "evaluating the champion on N episodes" before each target check
+    and before the final champion evaluation, each of which takes seconds after the generation reported last.
 
     `init_state` continues a run from its `Snapshot` (same config, params, termination and seed: the result is
     bit-identical to the run that was not interrupted). `snapshot_fn(snapshot)` is called before the first
@@ -187,6 +193,8 @@ def evolve(
 
     def check(generation):
         """`best_candidate` on generation `generation`'s key (`termination.generations`: the final evaluation's)."""
+        if status_fn is not None:
+            status_fn(f"evaluating the champion on {termination.eval_episodes} episodes")
         return best_candidate(run.returns, jax.random.fold_in(key_eval, generation), evaluated, state,
                               termination.candidates)
 

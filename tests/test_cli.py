@@ -121,11 +121,11 @@ def test_progress_rate_leaves_out_the_target_checks_time(monkeypatch):
     (whose `check_s` the trainer adds to the checked generation's metrics after the bar has shown them)."""
     import types
 
-    from evojax_rl import cli, trainer
+    from evojax_rl import cli
 
     clock = iter([0.0, 1.0, 5.0])  # the bar made at 0 s; generation 0 shown at 1 s, generation 1 at 5 s
     monkeypatch.setattr(cli, "time", types.SimpleNamespace(perf_counter=lambda: next(clock)))
-    bar, update = cli._progress(trainer.Termination(generations=2, target=1.0), 0, quiet=False)
+    bar, update, _ = cli._progress(2, 0, quiet=False)
     first = {"best": 2.0, "mean": 0.0, "real_steps": 1000.0}
     update(0, first)
     assert bar.postfix.endswith("steps_s=1e+03")

@@ -6,17 +6,18 @@ from evojax_rl import settings, trainer
 _BEST_CANDIDATE = trainer.best_candidate
 
 
-def _run(check_every: int, **kwargs) -> trainer.Result:
-    """A small CartPole-v1 run to the maximal return, 500, checked every `check_every` generations."""
+def _run(check_every: int, target: float = 500.0, generations: int = 40, **kwargs) -> trainer.Result:
+    """A small CartPole-v1 run to `target` (default the maximal return, 500), checked every `check_every`
+    generations."""
     env = envs.make("CartPole-v1")
     resolved = settings.resolve("CartPole-v1", overrides={
-        "pop": 64, "generations": 40, "episodes": 2, "elites": 4, "eval.episodes": 20, "termination.target": 500.0,
-        "termination.check_every": check_every})
+        "pop": 64, "generations": generations, "episodes": 2, "elites": 4, "eval.episodes": 20,
+        "termination.target": target, "termination.check_every": check_every})
     config, params, evaluation, termination = settings.build(resolved, env)
     return trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=0, **kwargs)
 
 
-def _checks(monkeypatch, check_every: int) -> tuple[list[int], list[tuple], trainer.Result]:
+def _checks(monkeypatch, check_every: int, **kwargs) -> tuple[list[int], list[tuple], trainer.Result]:
     """(generations whose champion check ran, each check's (genome, score, std), the run) of `_run`."""
     seen, checked, results = [], [], []
 
@@ -26,8 +27,26 @@ def _checks(monkeypatch, check_every: int) -> tuple[list[int], list[tuple], trai
         return results[-1]
 
     monkeypatch.setattr(trainer, "best_candidate", recording)
-    result = _run(check_every, progress_fn=lambda g, m: seen.append(g))
+    result = _run(check_every, progress_fn=lambda g, m: seen.append(g), **kwargs)
     return checked, results, result
+
+
+def test_every_champion_evaluation_is_announced_before_it_runs(monkeypatch):
+    """`status_fn` says "evaluating the champion" before each target check and before the final evaluation of a
+    run that ends otherwise (here its generations run out), so a progress bar never sits silent through one."""
+    for target, generations in ((500.0, 40), (1000.0, 3)):  # stopped by the target / by the generations
+        events = []
+        monkeypatch.setattr(trainer, "best_candidate", lambda *a: (events.append("check"), _BEST_CANDIDATE(*a))[1])
+        result = _run(1, target, generations, progress_fn=lambda g, m: events.append(g), status_fn=events.append)
+        announced = "evaluating the champion on 20 episodes"
+        checked = [m["generation"] for m in result.history if m["best"] >= target]
+        expected = []
+        for g in range(len(result.history)):
+            expected += [g] + ([announced, "check"] if g in checked else [])
+        if result.stop_reason != "target":
+            expected += [announced, "check"]
+        assert events == expected and announced in events
+    assert result.stop_reason == "generations"
 
 
 def test_target_checks_run_on_every_kth_generation_only(monkeypatch):
