@@ -17,7 +17,7 @@ def _run(check_every: int, target: float = 500.0, generations: int = 40, **kwarg
     return trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=0, **kwargs)
 
 
-def _checks(monkeypatch, check_every: int, **kwargs) -> tuple[list[int], list[tuple], trainer.Result]:
+def _checks(monkeypatch, check_every: int) -> tuple[list[int], list[tuple], trainer.Result]:
     """(generations whose champion check ran, each check's (genome, score, std), the run) of `_run`."""
     seen, checked, results = [], [], []
 
@@ -27,7 +27,7 @@ def _checks(monkeypatch, check_every: int, **kwargs) -> tuple[list[int], list[tu
         return results[-1]
 
     monkeypatch.setattr(trainer, "best_candidate", recording)
-    result = _run(check_every, progress_fn=lambda g, m: seen.append(g), **kwargs)
+    result = _run(check_every, progress_fn=lambda g, m: seen.append(g))
     return checked, results, result
 
 
