@@ -34,19 +34,24 @@ def _checks(monkeypatch, check_every: int) -> tuple[list[int], list[tuple], trai
 def test_every_champion_evaluation_is_announced_before_it_runs(monkeypatch):
     """`status_fn` says "evaluating the champion" before each target check and before the final evaluation of a
     run that ends otherwise (here its generations run out), so a progress bar never sits silent through one."""
-    for target, generations in ((500.0, 40), (1000.0, 3)):  # stopped by the target / by the generations
+    announced = "evaluating the champion on 20 episodes"
+    for target, generations, stop in ((500.0, 40, "target"), (1000.0, 3, "generations")):
         events = []
-        monkeypatch.setattr(trainer, "best_candidate", lambda *a: (events.append("check"), _BEST_CANDIDATE(*a))[1])
+
+        def recording(*args):
+            events.append("check")
+            return _BEST_CANDIDATE(*args)
+
+        monkeypatch.setattr(trainer, "best_candidate", recording)
         result = _run(1, target, generations, progress_fn=lambda g, m: events.append(g), status_fn=events.append)
-        announced = "evaluating the champion on 20 episodes"
+        assert result.stop_reason == stop
         checked = [m["generation"] for m in result.history if m["best"] >= target]
         expected = []
         for g in range(len(result.history)):
             expected += [g] + ([announced, "check"] if g in checked else [])
-        if result.stop_reason != "target":
+        if stop != "target":
             expected += [announced, "check"]
         assert events == expected and announced in events
-    assert result.stop_reason == "generations"
 
 
 def test_target_checks_run_on_every_kth_generation_only(monkeypatch):
