@@ -43,6 +43,10 @@ class Env:
       obs_space_low, obs_space_high: `[obs_size]` tuples, the bounds of Gymnasium's `observation_space` for this id
         (`math.inf` where Gymnasium's is unbounded); None for a task without one (a Brax task, a user's): unbounded.
         The Gymnasium and gymnax faces build their observation spaces from `obs_bounds`.
+      lane_order: optional `state -> float32 scalar`, for lane schedules that step a batch's running lanes in
+        several buffers (`evojax_rl.lanes`): they fill the buffers in ascending order of it, so that it should
+        rank lanes by how likely their next step is to take the step's expensive branches (`envs.sparse`). Lanes
+        that take them share a buffer, and the other buffers skip them. None: lane order.
     """
 
     env_id: str
@@ -57,6 +61,7 @@ class Env:
     obs_high: tuple[float, ...]
     obs_space_low: Optional[tuple[float, ...]] = None
     obs_space_high: Optional[tuple[float, ...]] = None
+    lane_order: Optional[Callable[[Any], jax.Array]] = None
 
     @property
     def discrete(self) -> bool:

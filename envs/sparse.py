@@ -42,7 +42,7 @@ ONE_PASS_BELOW = 512
 
 
 def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[Any], Any], operands: Any,
-           width: int | float = 32, below: int = 0, consistent: bool = False) -> Any:
+           width: int | float = 32, below: int = 0, consistent: bool = False, order_by: jax.Array | None = None) -> Any:
     """`expensive(operands)` if `needed` (a bool scalar per agent) else `cheap(operands)`.
 
     Both functions take the operand pytree and return pytrees of the same structure, shapes and dtypes; they must
@@ -55,30 +55,38 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
     result kept where `needed` is false. At small batches a pass costs about the same whatever its width, so one
     pass of all lanes is cheaper than a `cheap` pass and buffers. `consistent`: `expensive` gives `cheap`'s result
     too where `needed` is false (a fast path and the general case), so that batch runs `expensive` alone.
+
+    `order_by`: a float32 scalar per agent; batched, the buffers take the agents that need `expensive` in
+    ascending order of it (ties and None: in lane order). Agents with similar keys then share a buffer, which
+    pays off where `expensive` has branches of its own that cost a whole buffer when any of its agents takes
+    them. The results do not depend on it.
     """
     expensive, cheap = _Traced(expensive), _Traced(cheap)
+    order_by = jnp.float32(0.0) if order_by is None else order_by
 
     @custom_vmap
-    def run(needed, operands):
+    def run(needed, order_by, operands):
         return jax.lax.cond(needed, expensive, cheap, operands)
 
     @run.def_vmap
-    def batched(axis_size, in_batched, needed, operands):
-        needed_batched, ops_batched = in_batched
+    def batched(axis_size, in_batched, needed, order_by, operands):
+        needed_batched, order_batched, ops_batched = in_batched
         if not needed_batched:
             needed = jnp.broadcast_to(needed, (axis_size,))
-        return _lanewise(on_lanes, axis_size, (True, ops_batched), (needed, operands))
+        order_by = order_by if order_batched else None  # one key for all: lane order
+        return _lanewise(on_lanes, axis_size, (True, None if order_by is None else True, ops_batched),
+                         (needed, order_by, operands))
 
     def on_lanes(lanes, batched, args):
-        (needed, operands), axes = args, _axes(batched[1])
+        (needed, order_by, operands), axes = args, _axes(batched[2])
         cheap_all = jax.vmap(cheap, in_axes=(axes,))
         if lanes < below:
             return jax.lax.cond(jnp.any(needed), _whole(jax.vmap(expensive, in_axes=(axes,)), cheap_all, needed,
                                                         consistent), cheap_all, operands)
-        return _buffered(operands, batched[1], needed, _lanes(width, lanes), lanes, cheap_all(operands),
-                         lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked))
+        return _buffered(operands, batched[2], needed, _lanes(width, lanes), lanes, cheap_all(operands),
+                         lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked), order_by)
 
-    return run(needed, operands)
+    return run(needed, order_by, operands)
 
 
 def _whole(expensive_all: Callable, cheap_all: Callable, needed, consistent: bool) -> Callable:
@@ -110,12 +118,20 @@ def _lanes(width: int | float, axis_size: int) -> int:
     return min(width if isinstance(width, int) else max(1, int(width * axis_size)), axis_size)
 
 
-def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: int, carry, run_buffer):
+def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: int, carry, run_buffer,
+              order_by: jax.Array | None = None):
     """Runs `run_buffer(picked operands, picked carry)` on buffers of `lanes_per_pass` of the lanes where `needed`
     (a `while_loop` over buffers: zero passes when none is) and writes the results into `carry` (batched leaves
-    `[axis_size, ...]`). Padding lanes repeat lane 0 and write out of bounds: dropped."""
+    `[axis_size, ...]`), taking the lanes in lane order or in ascending `order_by` (`[axis_size]`). Padding lanes
+    repeat lane 0 and write out of bounds: dropped."""
     count = jnp.sum(needed, dtype=jnp.int32)
-    order = jnp.nonzero(needed, size=axis_size + lanes_per_pass, fill_value=0)[0].astype(jnp.int32)
+    if order_by is None:
+        order = jnp.nonzero(needed, size=axis_size + lanes_per_pass, fill_value=0)[0].astype(jnp.int32)
+    else:
+        # Finite keys, so that every needed lane sorts before the lanes that are not (a NaN would sort last).
+        keys = jnp.where(needed, jnp.nan_to_num(order_by.astype(jnp.float32)), jnp.inf)
+        order = jnp.concatenate([jnp.argsort(keys, stable=True).astype(jnp.int32),
+                                 jnp.zeros((lanes_per_pass,), jnp.int32)])
 
     def one_pass(state):
         start, carry = state

@@ -40,7 +40,10 @@ def lane_step(env: Env, skip_done: bool):
 
     def one(key, state, action, obs, done, params):
         ops = (key, state, action, obs, params)
-        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH) if skip_done else live(ops)
+        if not skip_done:
+            return live(ops)
+        order_by = None if env.lane_order is None else env.lane_order(state)
+        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH, order_by=order_by)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
 

@@ -25,7 +25,7 @@ body's contacts is approximated by edge index. Measured fidelity and speed: benc
 import math
 
 from envs.core import Env
-from envs.lunar_lander.env import Params, State, reset, reset_from_draws, step_continuous, step_discrete, \
+from envs.lunar_lander.env import Params, State, lane_order, reset, reset_from_draws, step_continuous, step_discrete, \
     step_from_draws
 from envs.spaces import Box, Discrete
 
@@ -47,14 +47,15 @@ def make_discrete() -> Env:
     """The LunarLander-v3 `Env` (four discrete actions)."""
     return Env(env_id="LunarLander-v3", reset=reset, step=step_discrete, default_params=Params(), obs_size=8,
                action_space=Discrete(4), time_limit=1000, reward_threshold=200.0, obs_low=OBS_LOW, obs_high=OBS_HIGH,
-               obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH)
+               obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH, lane_order=lane_order)
 
 
 def make_continuous() -> Env:
     """The LunarLanderContinuous-v3 `Env` (two throttles)."""
     return Env(env_id="LunarLanderContinuous-v3", reset=reset, step=step_continuous, default_params=Params(),
                obs_size=8, action_space=Box(2, -1.0, 1.0), time_limit=1000, reward_threshold=200.0,
-               obs_low=OBS_LOW, obs_high=OBS_HIGH, obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH)
+               obs_low=OBS_LOW, obs_high=OBS_HIGH, obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH,
+               lane_order=lane_order)
 
 
 __all__ = ["Params", "State", "make_continuous", "make_discrete", "reset", "reset_from_draws", "step_continuous",

@@ -85,6 +85,21 @@ def _first_edge(body: Body, cos, sin, shape):
     return jnp.clip(jnp.floor((xmin - 0.1) * 0.5), 0, 8).astype(jnp.int32), ox, oy, ymin
 
 
+def _ground_under(k, terrain_y):
+    """The highest terrain (m) of edges k and k + 1."""
+    return jnp.maximum(jnp.maximum(terrain_y[k], terrain_y[k + 1]), terrain_y[k + 2])
+
+
+def clearance(bodies, terrain_y):
+    """float32 m: how far the lowest vertex of the lowest of `bodies` is above the highest terrain under it. Only
+    bodies near the ground pay for manifolds, solver contacts and continuous collision."""
+    heights = []
+    for body, shape in zip(bodies, SHAPES):
+        k, _, _, ymin = _first_edge(body, jnp.cos(body.a), jnp.sin(body.a), shape)
+        heights.append(ymin - _ground_under(k, terrain_y))
+    return jnp.min(jnp.stack(heights))
+
+
 # A body whose lowest vertex is this far above both of its edges' highest end cannot produce a manifold point
 # (Box2D's edge-polygon manifold reaches 2 polygon radii = 0.02 m); the rest is margin.
 _NEAR = 0.1
@@ -115,7 +130,7 @@ def collide(bodies, old: Contacts, terrain_y, airborne: bool = False):
     for b, (body, shape) in enumerate(zip(bodies, SHAPES)):
         cos, sin = jnp.cos(body.a), jnp.sin(body.a)
         k, ox, oy, ymin = _first_edge(body, cos, sin, shape)
-        near.append(ymin < jnp.maximum(jnp.maximum(terrain_y[k], terrain_y[k + 1]), terrain_y[k + 2]) + _NEAR)
+        near.append(ymin < _ground_under(k, terrain_y) + _NEAR)
         for j in range(2):
             poses.append((ox, oy, cos, sin))
             edges.append(k + j)

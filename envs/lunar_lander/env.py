@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from envs.lunar_lander import geometry as g, solver, terrain, toi
 from envs.lunar_lander.body import HULL, Body, origin
-from envs.lunar_lander.contacts import Contacts, collide, empty_contacts
+from envs.lunar_lander.contacts import Contacts, clearance, collide, empty_contacts
 
 MAIN_ENGINE_POWER = 13.0
 SIDE_ENGINE_POWER = 0.6
@@ -89,6 +89,13 @@ def observe(state: State) -> jax.Array:
         state.leg_contact[0].astype(jnp.float32),
         state.leg_contact[1].astype(jnp.float32),
     ]).astype(jnp.float32)
+
+
+def lane_order(state: State) -> jax.Array:
+    """float32 m, the `Env.lane_order` of LunarLander: the bodies' clearance above the terrain
+    (`contacts.clearance`). The agents nearest the ground are the ones whose steps compute manifolds, contact
+    islands and continuous collision, so batches step them together."""
+    return clearance((state.hull, state.leg0, state.leg1), state.terrain_y)
 
 
 def shaping(obs: jax.Array) -> jax.Array:
