@@ -1,6 +1,8 @@
 """Lockstep evaluation: masking, chunking, compaction, skipping done lanes, refilling lanes and sharding change no
 result."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -102,6 +104,27 @@ def test_refilling_lanes_changes_no_result(env_id):
     real, computed = int(refilled.real_steps.sum()), int(refilled.computed_steps.sum())
     assert computed < int(masked.computed_steps.sum()) if env_id == "CartPole-v1" else computed >= real
     assert computed - real < 64 * 3 * 150
+
+
+def test_a_lane_order_changes_no_result():
+    """An env's `lane_order` decides which running lanes share a buffer of the skip of finished lanes; every
+    episode's result stays the same. Here a key that reshuffles CartPole's lanes every step (the pole's angle)."""
+    env, spec, genomes = _population("CartPole-v1", 200)
+    ranked = []
+
+    def by_angle(state):
+        ranked.append(1)  # traced: the skip uses it
+        return state.theta
+
+    ordered = dataclasses.replace(env, lane_order=by_angle)
+
+    def run(e, **kw):
+        return jax.jit(lambda k, g: evaluate(k, g, e, spec, episodes=3, chunk=64, compaction=(), skip_done=True,
+                                             **kw))(jax.random.key(5), genomes)
+
+    for kw in ({}, {"refill": True}):
+        _same(run(env, **kw), run(ordered, **kw))
+    assert ranked
 
 
 def test_returns_match_a_sequential_episode_by_episode_loop():
