@@ -123,7 +123,7 @@ def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: in
     """Runs `run_buffer(picked operands, picked carry)` on buffers of `lanes_per_pass` of the lanes where `needed`
     (a `while_loop` over buffers: zero passes when none is) and writes the results into `carry` (batched leaves
     `[axis_size, ...]`), taking the lanes in lane order or in ascending `order_by` (`[axis_size]`). Padding lanes
-    repeat lane 0 and write out of bounds: dropped."""
+    (lane 0 repeated, or in key order the lanes not needed) write out of bounds: dropped."""
     count = jnp.sum(needed, dtype=jnp.int32)
     if order_by is None:
         order = jnp.nonzero(needed, size=axis_size + lanes_per_pass, fill_value=0)[0].astype(jnp.int32)
