@@ -39,8 +39,8 @@ def test_batched_equals_cond_per_agent(width):
 def test_order_by_changes_no_result(width):
     """Buffers filled by a key, NaN and infinite keys included, still give every agent its own `cond`'s result."""
     x = jax.random.uniform(jax.random.PRNGKey(5), (37,))
-    key = jax.random.normal(jax.random.PRNGKey(6), (37,)).at[jnp.array([1, 7, 8])].set(
-        jnp.array([jnp.nan, jnp.inf, -jnp.inf]))
+    odd = np.flatnonzero(np.asarray(x) >= 0.5)[:3]  # agents that need `expensive` get the odd keys
+    key = jax.random.normal(jax.random.PRNGKey(6), (37,)).at[odd].set(jnp.array([jnp.nan, jnp.inf, -jnp.inf]))
     out = jax.jit(jax.vmap(lambda xi, k: sparse.branch(xi >= 0.5, expensive, cheap, (xi, 2.0), width=width,
                                                        order_by=k)))(x, key)
     ref = per_agent(x, jnp.float32(2.0))
@@ -48,11 +48,11 @@ def test_order_by_changes_no_result(width):
     np.testing.assert_array_equal(out["n"], np.array([r["n"] for r in ref]))
 
 
-@pytest.mark.parametrize("order_by, grouped", [(None, [0, 1, 2, 3, 4, 5, 6, 7]), (True, [2, 6, 7, 3])])
-def test_order_by_fills_the_buffers_in_key_order(order_by, grouped):
+@pytest.mark.parametrize("ordered, grouped", [(False, [0, 1, 2, 3, 4, 5, 6, 7]), (True, [2, 6, 7, 3])])
+def test_order_by_fills_the_buffers_in_key_order(ordered, grouped):
     """Every agent runs the outer `expensive`, in buffers of 4, which holds a branch that runs on a whole buffer
     (`below`) when any of its agents needs it: such a buffer gives `abs(x)` to all its agents, the others `-x`.
-    In lane order agents 2 and 6 (x >= 0.5) fall in both buffers; ordered by -x they share the first with the two
+    In lane order agents 2 and 6 (x >= 0.5) fall one in each buffer; ordered by -x they share the first with the two
     next largest x (7 and 3), and the other buffer runs the cheap function alone."""
     x = jnp.array([0.1, 0.2, 0.9, 0.4, 0.05, 0.15, 0.8, 0.45])
 
@@ -60,7 +60,7 @@ def test_order_by_fills_the_buffers_in_key_order(order_by, grouped):
         return sparse.branch(xi >= 0.5, jnp.abs, lambda o: -o, xi, below=100, consistent=True)
 
     out = jax.jit(jax.vmap(lambda xi: sparse.branch(jnp.bool_(True), outer, lambda o: o, xi, width=4,
-                                                    order_by=None if order_by is None else -xi)))(x)
+                                                    order_by=-xi if ordered else None)))(x)
     want = np.where(np.isin(np.arange(8), grouped), np.asarray(x), -np.asarray(x))
     np.testing.assert_array_equal(np.asarray(out), want)
 
