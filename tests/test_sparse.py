@@ -156,12 +156,13 @@ def _above(ops, carry):
     return carry[0] >= ops
 
 
-@pytest.mark.parametrize("together,width", [(0, 1), (2, 3), (2, 0.25), (50, 32)])
-def test_while_loop_batched_equals_each_agents_loop(together, width):
+@pytest.mark.parametrize("together,width,below", [(0, 1, 0), (2, 3, 0), (2, 0.25, 0), (50, 32, 0), (2, 3, 64)])
+def test_while_loop_batched_equals_each_agents_loop(together, width, below):
     x = jnp.exp(jax.random.uniform(jax.random.PRNGKey(2), (41,), minval=-1.0, maxval=12.0))
     limit = jnp.float32(1.0)  # an unbatched operand
     run = jax.jit(jax.vmap(lambda xi, lim: sparse.while_loop(_above, _halvings, lim, (xi, jnp.int32(0)),
-                                                             together=together, width=width), in_axes=(0, None)))
+                                                             together=together, width=width, below=below),
+                           in_axes=(0, None)))
     out_x, out_n = run(x, limit)
     for xi, ox, on in zip(np.asarray(x), np.asarray(out_x), np.asarray(out_n)):
         ref_x, ref_n = jax.lax.while_loop(lambda c: _above(limit, c), lambda c: _halvings(limit, c),
