@@ -122,8 +122,10 @@ def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: in
               order_by: jax.Array | None = None):
     """Runs `run_buffer(picked operands, picked carry)` on buffers of `lanes_per_pass` of the lanes where `needed`
     (a `while_loop` over buffers: zero passes when none is) and writes the results into `carry` (batched leaves
-    `[axis_size, ...]`), taking the lanes in lane order or in ascending `order_by` (`[axis_size]`). Padding lanes
-    (lane 0 repeated, or in key order the lanes not needed) write out of bounds: dropped."""
+    `[axis_size, ...]`), taking the lanes in lane order or in ascending `order_by` (`[axis_size]`). A buffer's
+    padding repeats its first lane and writes out of bounds (dropped): a lane that is not needed may sit on an
+    expensive path of its own (a lane held near the ground by `evojax_rl.lanes.held`), and would make a whole
+    buffer take it."""
     count = jnp.sum(needed, dtype=jnp.int32)
     if order_by is None:
         order = jnp.nonzero(needed, size=axis_size + lanes_per_pass, fill_value=0)[0].astype(jnp.int32)
@@ -135,8 +137,8 @@ def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: in
 
     def one_pass(state):
         start, carry = state
-        lanes = jax.lax.dynamic_slice(order, (start,), (lanes_per_pass,))
         real = start + jnp.arange(lanes_per_pass, dtype=jnp.int32) < count
+        lanes = jnp.where(real, jax.lax.dynamic_slice(order, (start,), (lanes_per_pass,)), order[start])
         picked = jax.tree.map(lambda x, b: x[lanes] if b else x, operands, operand_axes)
         result = run_buffer(picked, jax.tree.map(lambda x: x[lanes], carry))
         target = jnp.where(real, lanes, axis_size)

@@ -65,6 +65,22 @@ def test_order_by_fills_the_buffers_in_key_order(ordered, grouped):
     np.testing.assert_array_equal(np.asarray(out), want)
 
 
+@pytest.mark.parametrize("ordered", [False, True])
+def test_a_buffers_padding_repeats_one_of_its_own_lanes(ordered):
+    """Agents 1-3 need the outer `expensive`, in a buffer of 4, which holds a branch that runs on the whole buffer
+    when any lane of it has x >= 0.5. Agent 0 (x = 0.9) does not need the outer one: were it the buffer's padding,
+    agents 1-3 would get `abs(x)` instead of `-x`."""
+    x = jnp.array([0.9, 0.1, 0.2, 0.3])
+    need = jnp.array([False, True, True, True])
+
+    def outer(xi):
+        return sparse.branch(xi >= 0.5, jnp.abs, lambda o: -o, xi, below=100, consistent=True)
+
+    out = jax.jit(jax.vmap(lambda xi, n: sparse.branch(n, outer, lambda o: o, xi, width=4,
+                                                       order_by=-xi if ordered else None)))(x, need)
+    np.testing.assert_array_equal(np.asarray(out), np.where(np.asarray(need), -np.asarray(x), np.asarray(x)))
+
+
 @pytest.mark.parametrize("size, lo, hi, consistent, want", [
     (8, 0.0, 1.0, False, "cond"), (8, 0.0, 1.0, True, "expensive"), (8, -1.0, 0.25, True, "cheap"),
     (37, 0.0, 1.0, True, "cond")])
