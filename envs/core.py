@@ -47,6 +47,10 @@ class Env:
         several buffers (`evojax_rl.lanes`): they fill the buffers in ascending order of it, so that it should
         rank lanes by how likely their next step is to take the step's expensive branches (`envs.sparse`). Lanes
         that take them share a buffer, and the other buffers skip them. None: lane order.
+      costly: optional `state -> bool scalar`, whether the next step from `state` is likely to take the step's
+        expensive branches. The GA's episode queue (`evojax_rl.episode_queue`) holds such lanes back for a few
+        steps, so that more of them take those branches in the same pass (`evojax_rl.lanes.held`). It changes no
+        result, only when a lane steps. None: no lane waits.
     """
 
     env_id: str
@@ -62,6 +66,7 @@ class Env:
     obs_space_low: Optional[tuple[float, ...]] = None
     obs_space_high: Optional[tuple[float, ...]] = None
     lane_order: Optional[Callable[[Any], jax.Array]] = None
+    costly: Optional[Callable[[Any], jax.Array]] = None
 
     @property
     def discrete(self) -> bool:

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jax.sharding import Mesh, PartitionSpec
 
 from envs.core import Env
-from evojax_rl.lanes import episode_keys, lane_step, lanes_stepped, record, step_key
+from evojax_rl.lanes import episode_keys, held, lane_step, lanes_stepped, record, step_key
 from evojax_rl.policy import PolicySpec, apply, unflatten
 from evojax_rl.sharding import POP_AXIS
 
@@ -115,6 +115,9 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
         skip_done: bool) -> tuple[dict, jax.Array]:
     """Plays one device's `queue` (`count [1]`) with `genomes [n, D]` over `lanes` lanes.
 
+    With `skip_done`, lanes the env marks `costly` may wait a few steps for others (`lanes.held`), keeping their
+    state and episode time, so that the env's expensive branches run for many of them in one pass.
+
     Returns per-item sums `{ret [items], length [items], lo [items, O], hi [items, O]}` (zero for skipped items)
     and the steps computed `[1]`.
     """
@@ -135,6 +138,10 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
 
     def body(c):
         active = c["item"] < count
+        waiting = jnp.zeros_like(active)
+        if skip_done and env.costly is not None:  # without the skip a waiting lane would be stepped all the same
+            waiting = held(active & jax.vmap(env.costly)(c["state"]), active, c["waited"])
+            active = active & ~waiting
         safe = jnp.minimum(c["item"], items - 1)
         action = apply(spec, unflatten(spec, c["genome"]), c["obs"][:, None])[:, 0]
         key = jax.vmap(step_key)(queue.step_key[safe], c["t"], queue.lane[safe])
@@ -151,7 +158,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
         return dict(
             next=c["next"] + jnp.sum(ended, dtype=jnp.int32),
             computed=c["computed"] + lanes_stepped(active, skip_done),
-            item=item, t=jnp.where(ended, 0, c["t"] + 1),
+            item=item, t=jnp.where(ended, 0, c["t"] + active), waited=jnp.where(waiting, c["waited"] + 1, 0),
             obs=obs, state=state, genome=genome,
             ret=jnp.where(ended, 0.0, sums["ret"]), length=jnp.where(ended, 0, sums["length"]),
             lo=fresh(obs, sums["lo"]), hi=fresh(obs, sums["hi"]), results=results,
@@ -161,6 +168,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
     obs, state, genome = start(item)
     zeros = jnp.zeros((items,), jnp.float32)
     carry = dict(next=jnp.int32(width), computed=jnp.int32(0), item=item, t=jnp.zeros((width,), jnp.int32),
+                 waited=jnp.zeros((width,), jnp.int32),
                  obs=obs, state=state, genome=genome, ret=jnp.zeros((width,), jnp.float32),
                  length=jnp.zeros((width,), jnp.int32), lo=obs, hi=obs,
                  results=dict(ret=zeros, length=zeros.astype(jnp.int32), lo=jnp.zeros((items, obs.shape[-1])),

@@ -13,6 +13,9 @@ from envs.core import Env
 
 # The fraction of the lanes in each buffer of `lane_step`'s skip of finished lanes (see there).
 SKIP_WIDTH = 0.5
+# `held`: costly lanes wait until this many of them are waiting, or until one has waited this many steps.
+HOLD_UNTIL = 32
+HOLD_AT_MOST = 16
 
 
 def lane_step(env: Env, skip_done: bool):
@@ -46,6 +49,23 @@ def lane_step(env: Env, skip_done: bool):
         return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH, order_by=order_by)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
+
+
+def held(costly: jax.Array, running: jax.Array, waited: jax.Array) -> jax.Array:
+    """bool `[lanes]`: the lanes that skip this step, waiting for more costly lanes to step with.
+
+    `costly` (bool `[lanes]`, running lanes only: `Env.costly`) marks lanes whose step likely takes the env's
+    expensive branches, which cost a whole pass of a buffer whether one lane or a hundred take them
+    (`envs.sparse`). `running` (bool `[lanes]`) marks the lanes that have an episode to play; `waited` (int32
+    `[lanes]`) counts the steps each lane has skipped in a row. The costly lanes step together once
+    `HOLD_UNTIL` of them wait, once one has waited `HOLD_AT_MOST` steps, or once they are half the running lanes
+    (a queue that drains, or a population that sits on the ground, would only lose steps by waiting). A waiting
+    lane keeps its state and episode time, so no result depends on it.
+    """
+    waiting = jnp.sum(costly, dtype=jnp.int32)
+    go = ((waiting >= HOLD_UNTIL) | (2 * waiting >= jnp.sum(running, dtype=jnp.int32))
+          | jnp.any(costly & (waited >= HOLD_AT_MOST)))
+    return costly & ~go
 
 
 def lanes_stepped(running: jax.Array, skip_done: bool) -> jax.Array:

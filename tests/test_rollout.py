@@ -4,10 +4,12 @@ result."""
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import envs
+from evojax_rl.lanes import HOLD_AT_MOST, HOLD_UNTIL, held
 from evojax_rl.policy import PolicySpec, random_genomes
 from evojax_rl.rollout import episode_returns, evaluate
 from evojax_rl.sharding import default_mesh
@@ -125,6 +127,45 @@ def test_a_lane_order_changes_no_result():
     for kw in ({}, {"refill": True}):
         _same(run(env, **kw), run(ordered, **kw))
     assert ranked
+
+
+def test_costly_lanes_that_wait_change_no_result():
+    """The episode queue holds an env's `costly` lanes back (`lanes.held`) until enough of them can step together;
+    a waiting lane keeps its state and episode time, so every episode's result stays the same. Here CartPole's
+    lanes with the pole past 0.1 rad, with and without the skip (without it no lane waits). A horizon of 20 steps
+    truncates many episodes, so a waiting lane's clock must stand still too."""
+    env, spec, genomes = _population("CartPole-v1", 200)
+    tilted = dataclasses.replace(env, costly=lambda state: abs(state.theta) > 0.1)
+
+    def run(e, skip_done):
+        return jax.jit(lambda k, g: evaluate(k, g, e, spec, episodes=3, chunk=64, horizon=20, compaction=(),
+                                             skip_done=skip_done, refill=True))(jax.random.key(5), genomes)
+
+    for skip_done in (True, False):
+        plain, waiting = run(env, skip_done), run(tilted, skip_done)
+        _same(plain, waiting)
+        # The schedule did change where lanes could wait: their buffers were computed at other steps.
+        changed = int(plain.computed_steps.sum()) != int(waiting.computed_steps.sum())
+        assert changed == skip_done
+
+
+@pytest.mark.parametrize("costly, waited, want", [
+    ([1, 1, 0, 0, 0, 0, 0, 0], [0, 3, 0, 0, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0, 0, 0]),  # too few wait: both hold
+    ([1, 1, 0, 0, 0, 0, 0, 0], [0, HOLD_AT_MOST, 0, 0, 0, 0, 0, 0], [0] * 8),  # one has waited long enough
+    ([1, 1, 1, 1, 0, 0, 0, 0], [0] * 8, [0] * 8),  # half the running lanes are costly
+])
+def test_held_lanes_wait_for_company_but_not_for_long(costly, waited, want):
+    out = held(jnp.array(costly, bool), jnp.ones(8, bool), jnp.array(waited, jnp.int32))
+    np.testing.assert_array_equal(np.asarray(out), np.array(want, bool))
+
+
+def test_held_lanes_step_together_once_hold_until_of_them_wait():
+    running = jnp.ones(4 * HOLD_UNTIL, bool)
+    few = jnp.arange(4 * HOLD_UNTIL) < HOLD_UNTIL - 1
+    waited = jnp.zeros(4 * HOLD_UNTIL, jnp.int32)
+    np.testing.assert_array_equal(np.asarray(held(few, running, waited)), np.asarray(few))
+    enough = jnp.arange(4 * HOLD_UNTIL) < HOLD_UNTIL
+    assert not np.asarray(held(enough, running, waited)).any()
 
 
 def test_returns_match_a_sequential_episode_by_episode_loop():

@@ -25,8 +25,8 @@ body's contacts is approximated by edge index. Measured fidelity and speed: benc
 import math
 
 from envs.core import Env
-from envs.lunar_lander.env import Params, State, lane_order, reset, reset_from_draws, step_continuous, step_discrete, \
-    step_from_draws
+from envs.lunar_lander.env import Params, State, lane_order, near_ground, reset, reset_from_draws, step_continuous, \
+    step_discrete, step_from_draws
 from envs.spaces import Box, Discrete
 
 # Typical range of each observation entry (x, y, vx, vy, angle, angular velocity, legs), from Gymnasium's own
@@ -47,7 +47,8 @@ def make_discrete() -> Env:
     """The LunarLander-v3 `Env` (four discrete actions)."""
     return Env(env_id="LunarLander-v3", reset=reset, step=step_discrete, default_params=Params(), obs_size=8,
                action_space=Discrete(4), time_limit=1000, reward_threshold=200.0, obs_low=OBS_LOW, obs_high=OBS_HIGH,
-               obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH, lane_order=lane_order)
+               obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH, lane_order=lane_order,
+               costly=near_ground)
 
 
 def make_continuous() -> Env:
@@ -55,7 +56,7 @@ def make_continuous() -> Env:
     return Env(env_id="LunarLanderContinuous-v3", reset=reset, step=step_continuous, default_params=Params(),
                obs_size=8, action_space=Box(2, -1.0, 1.0), time_limit=1000, reward_threshold=200.0,
                obs_low=OBS_LOW, obs_high=OBS_HIGH, obs_space_low=OBS_SPACE_LOW, obs_space_high=OBS_SPACE_HIGH,
-               lane_order=lane_order)
+               lane_order=lane_order, costly=near_ground)
 
 
 __all__ = ["Params", "State", "make_continuous", "make_discrete", "reset", "reset_from_draws", "step_continuous",

@@ -98,6 +98,18 @@ def lane_order(state: State) -> jax.Array:
     return clearance((state.hull, state.leg0, state.leg1), state.terrain_y)
 
 
+# Lanes closer to the ground than this (m) are `Env.costly`: a fast descent (5 m/s, 0.1 m per step) reaches the
+# ground in ~3 steps, so the lanes about to land, and to need continuous collision, wait with those in contact.
+# 0.3 and 1.0 m ran a random population's evaluation at the same speed (benchmarks/results_lunar_lander.md).
+NEAR_GROUND = 0.3
+
+
+def near_ground(state: State) -> jax.Array:
+    """bool, the `Env.costly` of LunarLander: a body less than `NEAR_GROUND` above the terrain (`lane_order`), where
+    a step computes manifolds, the contact island and continuous collision."""
+    return lane_order(state) < NEAR_GROUND
+
+
 def shaping(obs: jax.Array) -> jax.Array:
     """Gymnasium's shaping potential of an observation (distance, speed, tilt, legs touching): a step's reward is
     its change, minus the engines' fuel cost, plus the terminal +-100."""
