@@ -13,9 +13,13 @@ from envs.core import Env
 
 # The fraction of the lanes in each buffer of `lane_step`'s skip of finished lanes (see there).
 SKIP_WIDTH = 0.5
-# `held`: costly lanes wait until this many of them are waiting, or until one has waited this many steps.
-HOLD_UNTIL = 32
-HOLD_AT_MOST = 16
+# `held`: the most steps a costly lane waits in a row. A contact pass costs C whatever its lanes, a free step F,
+# and a fraction q of a lane's steps are costly: stepping them every R steps costs (1 - q + qR)(F + C / R) per
+# lane-step, least at R = sqrt((1 - q) C / (q F)), ~8 for a random population (q ~ 0.05, C ~ 3F) and ~3 for a
+# trained one (q ~ 0.2, C ~ 1.5F). Measured on LunarLander's evaluation, 5 calls alternating with no waiting:
+# random 1000x64 1.27-1.44x at 7, 1.00-1.22x at 3; trained 192x64 0.90-1.04x at 7, 1.02-1.15x at 3
+# (benchmarks/results_lunar_lander.md, 2026-12-24).
+HOLD_AT_MOST = 7
 
 
 def lane_step(env: Env, skip_done: bool):
@@ -57,14 +61,13 @@ def held(costly: jax.Array, running: jax.Array, waited: jax.Array) -> jax.Array:
     `costly` (bool `[lanes]`, running lanes only: `Env.costly`) marks lanes whose step likely takes the env's
     expensive branches, which cost a whole pass of a buffer whether one lane or a hundred take them
     (`envs.sparse`). `running` (bool `[lanes]`) marks the lanes that have an episode to play; `waited` (int32
-    `[lanes]`) counts the steps each lane has skipped in a row. The costly lanes step together once
-    `HOLD_UNTIL` of them wait, once one has waited `HOLD_AT_MOST` steps, or once they are half the running lanes
-    (a queue that drains, or a population that sits on the ground, would only lose steps by waiting). A waiting
-    lane keeps its state and episode time, so no result depends on it.
+    `[lanes]`) counts the steps each lane has skipped in a row. The costly lanes step together once one of them
+    has waited `HOLD_AT_MOST` steps, or once they are half the running lanes: they then fill a buffer of the skip
+    of finished lanes (`SKIP_WIDTH`), and in a queue that drains they would hold up its end. A waiting lane keeps
+    its state and episode time, so no result depends on it.
     """
     waiting = jnp.sum(costly, dtype=jnp.int32)
-    go = ((waiting >= HOLD_UNTIL) | (2 * waiting >= jnp.sum(running, dtype=jnp.int32))
-          | jnp.any(costly & (waited >= HOLD_AT_MOST)))
+    go = (2 * waiting >= jnp.sum(running, dtype=jnp.int32)) | jnp.any(costly & (waited >= HOLD_AT_MOST))
     return costly & ~go
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import envs
-from evojax_rl.lanes import HOLD_AT_MOST, HOLD_UNTIL, held
+from evojax_rl.lanes import HOLD_AT_MOST, held
 from evojax_rl.policy import PolicySpec, random_genomes
 from evojax_rl.rollout import episode_returns, evaluate
 from evojax_rl.sharding import default_mesh
@@ -149,23 +149,16 @@ def test_costly_lanes_that_wait_change_no_result():
         assert changed == skip_done
 
 
-@pytest.mark.parametrize("costly, waited, want", [
-    ([1, 1, 0, 0, 0, 0, 0, 0], [0, 3, 0, 0, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0, 0, 0]),  # too few wait: both hold
-    ([1, 1, 0, 0, 0, 0, 0, 0], [0, HOLD_AT_MOST, 0, 0, 0, 0, 0, 0], [0] * 8),  # one has waited long enough
-    ([1, 1, 1, 1, 0, 0, 0, 0], [0] * 8, [0] * 8),  # half the running lanes are costly
+@pytest.mark.parametrize("costly, running, waited, want", [
+    ([1, 1, 0, 0, 0, 0, 0, 0], 8, [0, HOLD_AT_MOST - 1, 0, 0, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0, 0, 0]),  # both wait
+    ([1, 1, 0, 0, 0, 0, 0, 0], 8, [0, HOLD_AT_MOST, 0, 0, 0, 0, 0, 0], [0] * 8),  # one has waited long enough
+    ([1, 1, 1, 0, 0, 0, 0, 0], 8, [0] * 8, [1, 1, 1, 0, 0, 0, 0, 0]),  # 3 of 8 running lanes wait
+    ([1, 1, 1, 1, 0, 0, 0, 0], 8, [0] * 8, [0] * 8),  # half the running lanes are costly
+    ([1, 1, 1, 0, 0, 0, 0, 0], 5, [0] * 8, [0] * 8),  # ... of five (a draining queue)
 ])
-def test_held_lanes_wait_for_company_but_not_for_long(costly, waited, want):
-    out = held(jnp.array(costly, bool), jnp.ones(8, bool), jnp.array(waited, jnp.int32))
+def test_held_lanes_wait_for_company_but_not_for_long(costly, running, waited, want):
+    out = held(jnp.array(costly, bool), jnp.arange(8) < running, jnp.array(waited, jnp.int32))
     np.testing.assert_array_equal(np.asarray(out), np.array(want, bool))
-
-
-def test_held_lanes_step_together_once_hold_until_of_them_wait():
-    running = jnp.ones(4 * HOLD_UNTIL, bool)
-    few = jnp.arange(4 * HOLD_UNTIL) < HOLD_UNTIL - 1
-    waited = jnp.zeros(4 * HOLD_UNTIL, jnp.int32)
-    np.testing.assert_array_equal(np.asarray(held(few, running, waited)), np.asarray(few))
-    enough = jnp.arange(4 * HOLD_UNTIL) < HOLD_UNTIL
-    assert not np.asarray(held(enough, running, waited)).any()
 
 
 def test_returns_match_a_sequential_episode_by_episode_loop():
