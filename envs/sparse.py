@@ -123,9 +123,11 @@ def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: in
     """Runs `run_buffer(picked operands, picked carry)` on buffers of `lanes_per_pass` of the lanes where `needed`
     (a `while_loop` over buffers: zero passes when none is) and writes the results into `carry` (batched leaves
     `[axis_size, ...]`), taking the lanes in lane order or in ascending `order_by` (`[axis_size]`). A buffer's
-    padding repeats its first lane and writes out of bounds (dropped): a lane that is not needed may sit on an
-    expensive path of its own (a lane held near the ground by `evojax_rl.lanes.held`), and would make a whole
-    buffer take it."""
+    padding repeats its last lane and writes out of bounds (dropped). Not a lane that is not needed: it may sit on
+    an expensive path of its own (a lane held near the ground by `evojax_rl.lanes.held`) and make a whole buffer
+    take it. The last in key order is the one least likely to take the expensive paths nested in `run_buffer`,
+    whose buffers would count each copy: with copies of the first, nearest the ground, a random LunarLander
+    population's evaluation ran 15-20% more passes of continuous collision (1,630 against 1,418)."""
     count = jnp.sum(needed, dtype=jnp.int32)
     if order_by is None:
         order = jnp.nonzero(needed, size=axis_size + lanes_per_pass, fill_value=0)[0].astype(jnp.int32)
@@ -138,7 +140,8 @@ def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: in
     def one_pass(state):
         start, carry = state
         real = start + jnp.arange(lanes_per_pass, dtype=jnp.int32) < count
-        lanes = jnp.where(real, jax.lax.dynamic_slice(order, (start,), (lanes_per_pass,)), order[start])
+        last = order[jnp.minimum(count, start + lanes_per_pass) - 1]
+        lanes = jnp.where(real, jax.lax.dynamic_slice(order, (start,), (lanes_per_pass,)), last)
         picked = jax.tree.map(lambda x, b: x[lanes] if b else x, operands, operand_axes)
         result = run_buffer(picked, jax.tree.map(lambda x: x[lanes], carry))
         target = jnp.where(real, lanes, axis_size)
