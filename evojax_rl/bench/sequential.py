@@ -107,7 +107,7 @@ def _figure(fig, rows):
     ax.bar(x - 0.2, [r["sequential_s"] for r in rows], 0.4, label="sequential (Gymnasium, NumPy)")
     ax.bar(x + 0.2, [r["ours_s"] for r in rows], 0.4, label="vectorised (evojax-rl)")
     for i, r in enumerate(rows):
-        ax.annotate(f"{r['ratio']:,.0f}x", (i, max(r["sequential_s"], r["ours_s"])), ha="center", va="bottom",
+        ax.annotate(f"{r['ratio']:,.1f}x", (i, max(r["sequential_s"], r["ours_s"])), ha="center", va="bottom",
                     fontsize=8)
     ax.set_yscale("log")
     ax.set_xticks(x, labels, fontsize=7)
@@ -119,7 +119,7 @@ def report(rows: list[dict]) -> Report:
     """`measure`'s rows as a report."""
     columns = [("env_id", "env", ""), ("pop", "pop", ","), ("episodes", "episodes/agent", "d"),
                ("ours_s", "vectorised s/gen", ".3f"), ("sequential_s", "sequential s/gen", ".2f"),
-               ("sampled", "sampled", ""), ("ratio", "ratio", ",.0f"), ("ours_steps", "env steps/gen", ",.0f"),
+               ("sampled", "sampled", ""), ("ratio", "ratio", ",.1f"), ("ours_steps", "env steps/gen", ",.0f"),
                ("compile_s", "compile s", ".1f")]
     return Report("sequential", "A GA generation: vectorised against sequential", columns, rows,
                   notes=[method(__doc__)], figure=_figure)
