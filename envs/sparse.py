@@ -151,15 +151,13 @@ def _buffered(operands, operand_axes, needed, lanes_per_pass: int, axis_size: in
 
 
 def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any], Any], operands: Any, init: Any,
-               together: int = 2, width: int | float = 32, below: int = 0) -> Any:
+               together: int = 2, width: int | float = 32) -> Any:
     """`lax.while_loop(lambda c: cond(operands, c), lambda c: body(operands, c), init)` per agent.
 
     `operands` are loop constants; like `branch`'s functions, `cond` and `body` must not close over traced values.
     Batched, every agent is iterated in lockstep (finished ones masked) for at most `together` iterations; the
     agents still running then go on in buffers of `width` lanes (an int, or a fraction of the batch), each buffer
-    until its own slowest agent is done. A batch of fewer than `below` lanes stays in lockstep until its slowest
-    agent is done: there an iteration of every lane costs about what one of a buffer does, and the buffers' passes
-    only add to it. Every agent gets exactly the iterations its own loop would.
+    until its own slowest agent is done. Every agent gets exactly the iterations its own loop would.
     """
     cond, body = _Traced(cond), _Traced(body)
 
@@ -184,8 +182,6 @@ def while_loop(cond: Callable[[Any, Any], jax.Array], body: Callable[[Any, Any],
             running = conds(operands, carry)
             return n + 1, _where_lanes(running, bodies(operands, carry), carry)
 
-        if lanes < below:
-            return jax.lax.while_loop(lambda s: jnp.any(conds(operands, s[1])), lockstep, (jnp.int32(0), carry))[1]
         _, carry = jax.lax.while_loop(lambda s: (s[0] < together) & jnp.any(conds(operands, s[1])), lockstep,
                                       (jnp.int32(0), carry))
 

@@ -172,12 +172,12 @@ def _above(ops, carry):
     return carry[0] >= ops
 
 
-@pytest.mark.parametrize("together,width,below", [(0, 1, 0), (2, 3, 0), (2, 0.25, 0), (50, 32, 0), (2, 3, 64)])
-def test_while_loop_batched_equals_each_agents_loop(together, width, below):
+@pytest.mark.parametrize("together,width", [(0, 1), (2, 3), (2, 0.25), (50, 32)])
+def test_while_loop_batched_equals_each_agents_loop(together, width):
     x = jnp.exp(jax.random.uniform(jax.random.PRNGKey(2), (41,), minval=-1.0, maxval=12.0))
     limit = jnp.float32(1.0)  # an unbatched operand
     run = jax.jit(jax.vmap(lambda xi, lim: sparse.while_loop(_above, _halvings, lim, (xi, jnp.int32(0)),
-                                                             together=together, width=width, below=below),
+                                                             together=together, width=width),
                            in_axes=(0, None)))
     out_x, out_n = run(x, limit)
     for xi, ox, on in zip(np.asarray(x), np.asarray(out_x), np.asarray(out_n)):

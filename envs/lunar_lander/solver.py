@@ -198,12 +198,12 @@ def _solve_positions(moved, manifolds, jcons, position_iterations, slots):
 
     # Box2D stops iterating when the constraints are satisfied: over 240 steps of 1024 heuristic agents, after
     # one iteration in 98.8% of the island solves, two in 0.8%, up to all 60 in a few dozen of 384,000. Batched
-    # in lockstep, that rare agent made every agent of its batch run 60; here the stragglers finish apart. Not in
-    # batches under sparse.ONE_PASS_BELOW lanes (the GA's skip steps 128): there lockstep is as fast on a trained
-    # population and 1.10x faster on a random one, whose stragglers (~7 lanes per step of 256) sit in every buffer
-    # (benchmarks/results_lunar_lander.md, 2026-12-24 evening).
+    # in lockstep, that rare agent made every agent of its batch run 60; here the stragglers finish apart, at
+    # every batch size. In the GA's skip buffers of 128 lanes, where the lanes near the ground step together
+    # (`evojax_rl.lanes.held`), about one contact state in five runs all 60 (a random population's): lockstep
+    # there ran a random population's evaluation 1.09-1.61x slower and a trained one's 0.89-1.34x
+    # (benchmarks/results_lunar_lander.md, 2026-12-24, night).
     _, solved, pos = sparse.while_loop(unsolved, position_iteration, (manifolds, jcons, position_iterations),
-                                       (jnp.int32(0), jnp.bool_(False), tuple(pos)), together=2, width=32,
-                                       below=sparse.ONE_PASS_BELOW)
+                                       (jnp.int32(0), jnp.bool_(False), tuple(pos)), together=2, width=32)
     bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))
     return bodies, solved
