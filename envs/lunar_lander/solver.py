@@ -200,9 +200,9 @@ def _solve_positions(moved, manifolds, jcons, position_iterations, slots):
     # one iteration in 98.8% of the island solves, two in 0.8%, up to all 60 in a few dozen of 384,000. Batched
     # in lockstep, that rare agent made every agent of its batch run 60; here the stragglers finish apart, at
     # every batch size. In the GA's skip buffers of 128 lanes, where the lanes near the ground step together
-    # (`evojax_rl.lanes.held`), about one contact state in five runs all 60 (a random population's): lockstep
-    # there ran a random population's evaluation 1.09-1.61x slower and a trained one's 0.89-1.34x
-    # (benchmarks/results_lunar_lander.md, 2026-12-24, night).
+    # (`evojax_rl.lanes.held`), about one in five of a random population's lanes within 5 cm of the ground runs
+    # all 60: lockstep there ran a random population's evaluation 1.09-1.61x slower and a trained one's
+    # 0.89-1.34x (benchmarks/results_lunar_lander.md, 2026-12-24, night).
     _, solved, pos = sparse.while_loop(unsolved, position_iteration, (manifolds, jcons, position_iterations),
                                        (jnp.int32(0), jnp.bool_(False), tuple(pos)), together=2, width=32)
     bodies = tuple(Body(x=p[0], y=p[1], a=p[2], vx=v[0], vy=v[1], w=v[2]) for p, v in zip(pos, vel))
