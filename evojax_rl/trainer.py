@@ -175,13 +175,8 @@ def evolve(
         init_state = Snapshot(state=state, evaluated=state.population, history=[])
     state = init_state.state
 
-    t0 = time.perf_counter()
-    run = programs.for_run(config, params, evaluation, task, state, termination.candidates,
-                           termination.eval_episodes, layout)
+    run, compile_s, cache_status = compiled_programs(config, params, evaluation, task, state, termination, layout)
     state = run.state
-    with compile_cache.watch() as cache_use:
-        run.compile()
-    compile_s = time.perf_counter() - t0
     hosts.wait_for_all("compiled")  # the processes' compilations end apart; their first collective waits 30 s
 
     history = [dict(m) for m in init_state.history]
@@ -238,8 +233,21 @@ def evolve(
         champion, score, std = check(termination.generations)
     return Result(state=state, champion=champion, champion_score=score, champion_std=std, history=history,
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
-                  env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_use.status,
+                  env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_status,
                   check_s=sum(m.get("check_s", 0.0) for m in history))
+
+
+def compiled_programs(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,
+                      termination: Termination, layout: Optional[str] = None) -> tuple[Any, float, str]:
+    """A run's programs (`programs.for_run`, for a run starting from `state`), compiled: (programs, seconds spent
+    tracing and compiling or loading them from the persistent cache, `compile_cache.CacheUse.status`). Their
+    `state` is `state` placed on the task's mesh; `step(state, params)` runs one generation."""
+    t0 = time.perf_counter()
+    run = programs.for_run(config, params, evaluation, task, state, termination.candidates,
+                           termination.eval_episodes, layout)
+    with compile_cache.watch() as cache_use:
+        run.compile()
+    return run, time.perf_counter() - t0, cache_use.status
 
 
 def _record_best(best: float, best_so_far: float, since_best: int) -> tuple[float, int]:

@@ -68,3 +68,23 @@ def test_queued_champion_returns_play_only_the_first_genomes():
     assert jax.device_count() == 2 and (played[1][0], played[6][0]) == ([[150, 0]], [[750, 150]])
     np.testing.assert_array_equal(played[1][1], every[:1])
     np.testing.assert_array_equal(played[6][1], every[:6])
+
+
+def test_a_generation_rerun_from_its_state_is_the_same_generation():
+    """`trainer.compiled_programs` steps `evolve`'s generations, and stepping one state again repeats its
+    generation exactly: what `bench.sequential` relies on when it times each generation several times."""
+    env = envs.make("CartPole-v1")
+    resolved = settings.resolve("CartPole-v1", overrides={"pop": 64, "generations": 2, "termination.target": None})
+    config, params, evaluation, termination = settings.build(resolved, env)
+    result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=3)
+    task = Task(env, mesh=default_mesh(config.pop_size))
+    state = ga.init(jax.random.split(jax.random.key(3))[0], config, params)
+    run, compile_s, _ = trainer.compiled_programs(config, params, evaluation, task, state, termination)
+    state = run.state
+    assert compile_s > 0
+    for generation in range(2):
+        (again, again_metrics), (state, metrics) = run.step(state, params), run.step(state, params)
+        np.testing.assert_array_equal(again.population, state.population)
+        assert {k: float(v) for k, v in again_metrics.items()} == {k: float(v) for k, v in metrics.items()}
+        assert float(metrics["best"]) == result.history[generation]["best"]
+        assert float(metrics["real_steps"]) == result.history[generation]["real_steps"]
