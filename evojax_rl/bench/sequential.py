@@ -2,11 +2,15 @@
 
 Sequential: NumPy operators (tournament selection, uniform crossover, Gaussian mutation, elites: the tuned
 preset's strategy) and every agent's episodes played one after another in Gymnasium's own env with a NumPy forward
-pass (`evojax_rl.deploy`). Vectorised: `evojax_rl.evolve` with the env's tuned settings on the local devices (one
-per core on a CPU). Both evaluate the same populations: each generation of the vectorised run is timed, and the
-population it evaluated is then played sequentially. Where a population is too large to play whole, a sample of
-its agents (the first ones) is played and its time scaled to the population ("sampled"). Generations `skip` to
-`generations - 1` are timed (generation 0's time includes the first dispatch).
+pass (`evojax_rl.deploy`). Vectorised: the programs of `evojax_rl.evolve` with the env's tuned settings on the local
+devices (one per core on a CPU), one generation per call. Both evaluate the same populations: the vectorised run
+steps generation by generation, and each timed generation is run `repeats` times from the same state, alternating
+with the sequential play of the population it evaluates, so that both sides see the machine at the same moments
+(a shared machine's speed drifts by 1.5x within minutes); each side's time is its median over the repeats. The
+sequential side cuts episodes at the generation's step cap too (the tuned truncation schedule, `horizon.start`). Where a
+population is too large to play whole, a random sample of its agents is played and its time scaled to the
+population ("sampled"). Generations `skip` to `generations - 1` are timed (generation 0's first call includes the
+first dispatch).
 """
 
 from __future__ import annotations
@@ -15,13 +19,16 @@ import statistics
 import time
 
 import gymnasium
+import jax
 import numpy as np
 
 import envs
-from evojax_rl import settings
-from evojax_rl.trainer import evolve
+from evojax_rl import ga, settings
 from evojax_rl.bench import Report, method
 from evojax_rl.deploy import NumpyPolicy, play
+from evojax_rl.evaluation import Task, horizon
+from evojax_rl.sharding import default_mesh
+from evojax_rl.trainer import compiled_programs
 
 
 def numpy_tell(rng: np.random.Generator, population: np.ndarray, fitness: np.ndarray, config, params) -> np.ndarray:
@@ -44,60 +51,76 @@ def numpy_tell(rng: np.random.Generator, population: np.ndarray, fitness: np.nda
     return np.concatenate([elite, child]).astype(np.float32)
 
 
-def sequential_generation(env, spec, population: np.ndarray, episodes: int, sample: int, rng, config, params):
-    """(seconds for the whole population, env steps played, agents played): the sample's episodes one after
-    another in Gymnasium, scaled to the population, plus the NumPy `tell` on the whole population."""
-    played = population[:sample]
+def sequential_generation(env, spec, population: np.ndarray, episodes: int, played: np.ndarray, rng, config,
+                          params):
+    """(seconds for the whole population, env steps played): the episodes of the agents `played` (row indices)
+    one after another in Gymnasium, scaled to the population, plus the NumPy `tell` on the whole population."""
     fitness = np.zeros(len(population), np.float32)
     steps = 0
     start = time.perf_counter()
-    for i, genome in enumerate(played):
-        policy = NumpyPolicy(spec, genome)
-        results = [play(env, policy, seed=1000 * i + e) for e in range(episodes)]
+    for i in played:
+        policy = NumpyPolicy(spec, population[i])
+        results = [play(env, policy, seed=1000 * int(i) + e) for e in range(episodes)]
         fitness[i] = np.mean([r for r, _ in results])
         steps += sum(n for _, n in results)
     evaluation = (time.perf_counter() - start) * len(population) / len(played)
     start = time.perf_counter()
     numpy_tell(rng, population, fitness, config, params)
-    return evaluation + time.perf_counter() - start, steps, len(played)
+    return evaluation + time.perf_counter() - start, steps
+
+
+def vectorised_generation(run, state, params) -> tuple[float, object, dict]:
+    """(seconds, next state, metrics) of one generation of the compiled programs `run`, its metrics on the host
+    as `evolve` takes them."""
+    start = time.perf_counter()
+    state, metrics = run.step(state, params)
+    metrics = {k: float(v) for k, v in metrics.items()}
+    return time.perf_counter() - start, state, metrics
 
 
 def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, seed: int,
-            assignments: tuple[str, ...]) -> dict:
-    """Median seconds per generation of both sides (generations `skip` .. `generations - 1`), their ratio, the
-    vectorised side's env steps per generation and compile seconds, for one env and population; under
-    "per_generation", each timed generation's seconds and env steps of both sides (the sequential side's steps are
-    those of its played agents only, `played` of them)."""
+            assignments: tuple[str, ...], repeats: int = 3) -> dict:
+    """Median seconds per generation of both sides (generations `skip` .. `generations - 1`, each the median of
+    `repeats` alternating timings), their ratio, the vectorised side's env steps per generation and compile
+    seconds, for one env and population; under "per_generation", each timed generation's median seconds and env
+    steps of both sides (the sequential side's steps are those of its played agents only, `played` of them)."""
     env = envs.make(env_id)
     resolved = settings.resolve(env_id, assignments=assignments, overrides={
         "pop": pop, "generations": generations, "seed": seed, "termination.target": None, "eval.episodes": 1,
         "eval.candidates": 1})
     config, params, evaluation, termination = settings.build(resolved, env)
-    stamps, evaluated = [], []
-
-    def on_snapshot(snapshot):
-        if snapshot.history:
-            evaluated.append(snapshot.evaluated)  # kept on the devices: no transfer inside the timed loop
-
-    result = evolve(env, config, params, termination, evaluation=evaluation, seed=seed,
-                    progress_fn=lambda g, m: stamps.append(time.perf_counter()), snapshot_fn=on_snapshot)
-    ours = np.diff(stamps)  # ours[g - 1]: generation g, from the end of generation g - 1 to its own end
-    gym = gymnasium.make(env_id)
+    task = Task(env=env, mesh=default_mesh(pop))
+    state = ga.init(jax.random.split(jax.random.key(seed))[0], config, params)  # the state `evolve` starts from
+    run, compile_s, _ = compiled_programs(config, params, evaluation, task, state, termination)
+    state = run.state
     rng = np.random.default_rng(seed)
+    played = np.sort(rng.choice(pop, min(sample, pop), replace=False))
     rows = []
-    for g in range(skip, generations):
-        seconds, steps, played = sequential_generation(gym, config.policy, np.asarray(evaluated[g]),
-                                                       evaluation.episodes,
-                                                       min(sample, pop), rng, config, params)
-        rows.append({"generation": g, "ours_s": float(ours[g - 1]), "sequential_s": seconds,
-                     "ours_steps": float(result.history[g]["real_steps"]), "sequential_steps": steps,
-                     "played": played})
-    gym.close()
+    for g in range(generations):
+        if g < skip:
+            _, state, _ = vectorised_generation(run, state, params)
+            continue
+        population = np.asarray(state.population)
+        # The GA's episode cap of this generation (its truncation schedule) on the sequential side too.
+        cap = int(horizon(evaluation, g, generations, env.time_limit))
+        gym = gymnasium.make(env_id, max_episode_steps=cap)
+        ours, sequential = [], []
+        for _ in range(repeats):
+            seconds, next_state, metrics = vectorised_generation(run, state, params)
+            ours.append(seconds)
+            seconds, steps = sequential_generation(gym, config.policy, population, evaluation.episodes, played,
+                                                   rng, config, params)
+            sequential.append(seconds)
+        gym.close()
+        state = next_state
+        rows.append({"generation": g, "ours_s": statistics.median(ours), "sequential_s": statistics.median(sequential),
+                     "ours_steps": metrics["real_steps"], "sequential_steps": steps, "played": len(played),
+                     "step_cap": cap})
     ours_s = statistics.median(r["ours_s"] for r in rows)
     seq_s = statistics.median(r["sequential_s"] for r in rows)
     return {"env_id": env_id, "pop": pop, "episodes": evaluation.episodes, "ours_s": ours_s, "sequential_s": seq_s,
             "ratio": seq_s / ours_s, "ours_steps": statistics.median(r["ours_steps"] for r in rows),
-            "sampled": rows[0]["played"] < pop, "compile_s": result.compile_s, "per_generation": rows}
+            "sampled": len(played) < pop, "repeats": repeats, "compile_s": compile_s, "per_generation": rows}
 
 
 def _figure(fig, rows):
@@ -119,8 +142,8 @@ def report(rows: list[dict]) -> Report:
     """`measure`'s rows as a report."""
     columns = [("env_id", "env", ""), ("pop", "pop", ","), ("episodes", "episodes/agent", "d"),
                ("ours_s", "vectorised s/gen", ".3f"), ("sequential_s", "sequential s/gen", ".2f"),
-               ("sampled", "sampled", ""), ("ratio", "ratio", ",.1f"), ("ours_steps", "env steps/gen", ",.0f"),
-               ("compile_s", "compile s", ".1f")]
+               ("sampled", "sampled", ""), ("repeats", "repeats", "d"), ("ratio", "ratio", ",.1f"),
+               ("ours_steps", "env steps/gen", ",.0f"), ("compile_s", "compile s", ".1f")]
     return Report("sequential", "A GA generation: vectorised against sequential", columns, rows,
                   notes=[method(__doc__)], figure=_figure)
 
@@ -132,10 +155,11 @@ def per_generation_report(rows: list[dict]) -> Report:
         timed = row["per_generation"]
         total = {key: sum(g[key] for g in timed)
                  for key in ("ours_s", "sequential_s", "ours_steps", "sequential_steps", "played")}
-        for g in [*timed, {"generation": "all timed", **total}]:
+        for g in [*timed, {"generation": "all timed", "step_cap": "", **total}]:
             lines.append({"env_id": row["env_id"], "pop": row["pop"], **g, "ratio": g["sequential_s"] / g["ours_s"]})
     columns = [("env_id", "env", ""), ("pop", "pop", ","), ("generation", "generation", ""),
-               ("ours_s", "vectorised s", ".3f"), ("sequential_s", "sequential s", ".2f"), ("ratio", "ratio", ".1f"),
+               ("step_cap", "step cap", ""), ("ours_s", "vectorised s", ".3f"), ("sequential_s", "sequential s", ".2f"),
+               ("ratio", "ratio", ".1f"),
                ("ours_steps", "env steps (vectorised)", ",.0f"),
                ("sequential_steps", "env steps (sequential, of the agents played)", ","),
                ("played", "agents played", ",")]
@@ -144,7 +168,8 @@ def per_generation_report(rows: list[dict]) -> Report:
 
 def run(quick: bool) -> Report:
     """Full: CartPole-v1, MountainCar-v0 and LunarLander-v3 at pop 50, 1,000 and 10,000 (generations 1-3 timed,
-    at most 100 agents played sequentially). Quick: CartPole-v1 at 50 and 1,000 (generations 1-2, 20 agents)."""
+    at most 100 agents played sequentially). Quick: CartPole-v1 at 50 and 1,000 (generations 1-2, 20 agents).
+    Each timed generation is timed 3 times on both sides."""
     generations, sample = (3, 20) if quick else (4, 100)
     plan = ([("CartPole-v1", p) for p in (50, 1000)] if quick else
             [(e, p) for e in ("CartPole-v1", "MountainCar-v0", "LunarLander-v3") for p in (50, 1000, 10000)])
