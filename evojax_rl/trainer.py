@@ -168,7 +168,7 @@ def evolve(
     ga.check_params(params)
     mesh = default_mesh(config.pop_size) if mesh == "auto" else mesh
     task = Task(env=env, env_params=env_params, shaping=shaping, mesh=mesh)
-    key_run, key_eval = jax.random.split(jax.random.key(seed))
+    key_run, key_eval = run_keys(seed)
     resumed = init_state is not None
     if not resumed:
         state = ga.init(key_run, config, params)
@@ -235,6 +235,12 @@ def evolve(
                   stop_reason=stop_reason, compile_s=compile_s, run_s=run_s,
                   env_steps=int(sum(m["real_steps"] for m in history)), compile_cache=cache_status,
                   check_s=sum(m.get("check_s", 0.0) for m in history))
+
+
+def run_keys(seed) -> jax.Array:
+    """`[2]` keys of the run `evolve(..., seed=seed)` makes: its GA's initial key, then its champion checks' key.
+    `seed` may be traced (a sweep's seeds, vmapped)."""
+    return jax.random.split(jax.random.key(seed))
 
 
 def compiled_programs(config: GAConfig, params: GAParams, evaluation: EvalConfig, task: Task, state: GAState,

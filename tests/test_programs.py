@@ -78,7 +78,7 @@ def test_a_generation_rerun_from_its_state_is_the_same_generation():
     config, params, evaluation, termination = settings.build(resolved, env)
     result = trainer.evolve(env, config, params, termination, evaluation=evaluation, seed=3)
     task = Task(env, mesh=default_mesh(config.pop_size))
-    state = ga.init(jax.random.split(jax.random.key(3))[0], config, params)
+    state = ga.init(trainer.run_keys(3)[0], config, params)
     run, compile_s, _ = trainer.compiled_programs(config, params, evaluation, task, state, termination)
     state = run.state
     assert compile_s > 0

@@ -19,7 +19,6 @@ import statistics
 import time
 
 import gymnasium
-import jax
 import numpy as np
 
 import envs
@@ -28,7 +27,7 @@ from evojax_rl.bench import Report, method
 from evojax_rl.deploy import NumpyPolicy, play
 from evojax_rl.evaluation import Task, horizon
 from evojax_rl.sharding import default_mesh
-from evojax_rl.trainer import compiled_programs
+from evojax_rl.trainer import compiled_programs, run_keys
 
 
 def numpy_tell(rng: np.random.Generator, population: np.ndarray, fitness: np.ndarray, config, params) -> np.ndarray:
@@ -90,7 +89,7 @@ def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, see
         "eval.candidates": 1})
     config, params, evaluation, termination = settings.build(resolved, env)
     task = Task(env=env, mesh=default_mesh(pop))
-    state = ga.init(jax.random.split(jax.random.key(seed))[0], config, params)  # the state `evolve` starts from
+    state = ga.init(run_keys(seed)[0], config, params)  # the state `evolve` starts from
     run, compile_s, _ = compiled_programs(config, params, evaluation, task, state, termination)
     state = run.state
     rng = np.random.default_rng(seed)

@@ -39,6 +39,7 @@ from evojax_rl.ga import GAConfig, GAParams
 from evojax_rl.sweep import plan as planning
 from evojax_rl.sweep import report
 from evojax_rl.sweep.plan import Plan
+from evojax_rl.trainer import run_keys
 
 RESULT_COLUMNS = ("seed", "best_fitness", "final_best_fitness", "final_mean_fitness", "solved_generation",
                   "env_steps")
@@ -309,7 +310,7 @@ def execute(sweep: Sweep, quiet: bool = False, top: int = 10, write: bool = True
     task = Task(sweep.env)
     # A seed's run starts from the key `trainer.evolve(seed=...)` gives its GA, so a sweep's run is the training of
     # `evojax-rl run --seed S` with its settings (up to where a stopping rule would end that run).
-    keys = jax.vmap(lambda seed: jax.random.split(jax.random.key(seed))[0])(jnp.asarray(plan.seed_values))
+    keys = jax.vmap(lambda seed: run_keys(seed)[0])(jnp.asarray(plan.seed_values))
     compiled = 0
     for g, (config, evaluation, members) in enumerate(sweep.groups):
         if g in sweep.finished:
