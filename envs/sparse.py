@@ -42,7 +42,8 @@ ONE_PASS_BELOW = 512
 
 
 def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[Any], Any], operands: Any,
-           width: int | float = 32, below: int = 0, consistent: bool = False, order_by: jax.Array | None = None) -> Any:
+           width: int | float = 32, below: int = 0, consistent: bool = False, order_by: jax.Array | None = None,
+           narrow: int = 0) -> Any:
     """`expensive(operands)` if `needed` (a bool scalar per agent) else `cheap(operands)`.
 
     Both functions take the operand pytree and return pytrees of the same structure, shapes and dtypes; they must
@@ -60,6 +61,11 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
     ascending order of it (ties and None: in lane order). Agents with similar keys then share a buffer, which
     pays off where `expensive` has branches of its own that cost a whole buffer when any of its agents takes
     them. The results do not depend on it.
+
+    `narrow`: batched, when at most `narrow` lanes need `expensive`, they run in one buffer of `narrow` lanes
+    instead of `width` (0: off). `expensive` is then compiled at both widths. A buffer's padding lanes cost the
+    arithmetic of real ones, so a wide buffer for a handful of lanes (the last episodes of a queue) costs a
+    whole wide pass.
     """
     expensive, cheap = _Traced(expensive), _Traced(cheap)
     order_by = jnp.float32(0.0) if order_by is None else order_by
@@ -83,8 +89,16 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
         if lanes < below:
             return jax.lax.cond(jnp.any(needed), _whole(jax.vmap(expensive, in_axes=(axes,)), cheap_all, needed,
                                                         consistent), cheap_all, operands)
-        return _buffered(operands, batched[2], needed, _lanes(width, lanes), lanes, cheap_all(operands),
-                         lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked), order_by)
+        carry = cheap_all(operands)
+
+        def in_buffers(lanes_per_pass):
+            return lambda: _buffered(operands, batched[2], needed, lanes_per_pass, lanes, carry,
+                                     lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked), order_by)
+
+        wide = _lanes(width, lanes)
+        if not 0 < narrow < wide:
+            return in_buffers(wide)()
+        return jax.lax.cond(jnp.sum(needed, dtype=jnp.int32) <= narrow, in_buffers(narrow), in_buffers(wide))
 
     return run(needed, order_by, operands)
 
@@ -105,11 +119,12 @@ def _where_lanes(mask, new, old):
     return jax.tree.map(lambda n, o: jnp.where(mask.reshape(-1, *[1] * (o.ndim - 1)), n, o), new, old)
 
 
-def lanes_run(count: jax.Array, axis_size: int, width: int | float = 32) -> jax.Array:
-    """int32 lanes on which a batched `branch(needed, expensive, ..., width)` (no `below`) over `axis_size` lanes
-    runs `expensive` when `count` of them need it: whole buffers, padding included. What a lane schedule built on
-    `branch` computes, beside what it needed."""
-    per_pass = _lanes(width, axis_size)
+def lanes_run(count: jax.Array, axis_size: int, width: int | float = 32, narrow: int = 0) -> jax.Array:
+    """int32 lanes on which a batched `branch(needed, expensive, ..., width, narrow=narrow)` (no `below`) over
+    `axis_size` lanes runs `expensive` when `count` of them need it: whole buffers, padding included. What a lane
+    schedule built on `branch` computes, beside what it needed."""
+    wide = _lanes(width, axis_size)
+    per_pass = wide if not 0 < narrow < wide else jnp.where(count <= narrow, narrow, wide)
     return (-(-count // per_pass) * per_pass).astype(jnp.int32)
 
 

@@ -112,11 +112,12 @@ def per_agent(sums: dict, agents: int, episodes: int) -> tuple[jax.Array, ...]:
 
 
 def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicySpec, lanes: int, horizon, shaping,
-        skip_done: bool) -> tuple[dict, jax.Array]:
+        skip_done: bool, tail_lanes: int = 0) -> tuple[dict, jax.Array]:
     """Plays one device's `queue` (`count [1]`) with `genomes [n, D]` over `lanes` lanes.
 
     With `skip_done`, lanes the env marks `costly` may wait a few steps for others (`lanes.held`), keeping their
-    state and episode time, so that the env's expensive branches run for many of them in one pass.
+    state and episode time, so that the env's expensive branches run for many of them in one pass. `tail_lanes`:
+    see `lanes.lane_step`.
 
     Returns per-item sums `{ret [items], length [items], lo [items, O], hi [items, O]}` (zero for skipped items)
     and the steps computed `[1]`.
@@ -124,7 +125,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
     items = queue.agent.shape[0]
     count = queue.count[0]
     width = min(lanes, items)
-    step = lane_step(env, skip_done)
+    step = lane_step(env, skip_done, tail_lanes)
 
     # Every episode's reset, computed up front in one batch (a reset costs more than half a LunarLander step;
     # per step only the few lanes that start an episode gather theirs).
@@ -157,7 +158,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
         obs, state, genome = jax.tree.map(fresh, start(item), (obs, state, c["genome"]))
         return dict(
             next=c["next"] + jnp.sum(ended, dtype=jnp.int32),
-            computed=c["computed"] + lanes_stepped(active, skip_done),
+            computed=c["computed"] + lanes_stepped(active, skip_done, tail_lanes),
             item=item, t=jnp.where(ended, 0, c["t"] + active), waited=jnp.where(waiting, c["waited"] + 1, 0),
             obs=obs, state=state, genome=genome,
             ret=jnp.where(ended, 0.0, sums["ret"]), length=jnp.where(ended, 0, sums["length"]),

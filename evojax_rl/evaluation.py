@@ -37,6 +37,9 @@ class EvalConfig:
       compaction: shrink factors of the running-lane buffer (`rollout.evaluate`); each level compiles the env step
         once more, so an env with a large step (LunarLander) may turn it off with ().
       skip_done: step only running lanes (one compilation; for envs with an expensive step).
+      tail_lanes: with `skip_done`, at most this many running lanes step in a buffer of their own rather than in
+        one of half the lanes (0: off). It compiles the env step once more (LunarLander: ~40 s) and speeds up the
+        end of an evaluation, where a few long episodes are left (`lanes.lane_step`).
       refill: evaluate each device's episodes as a queue over `chunk * episodes` lanes (`rollout.evaluate`).
     """
 
@@ -50,6 +53,8 @@ class EvalConfig:
                                           "shrink factors of the running-lane buffer ([]: off)", low=2)
     skip_done: bool = setting(False, "eval.skip_done",
                               "step only running lanes (one compilation; for expensive env steps)")
+    tail_lanes: int = setting(0, "eval.tail_lanes", "with skip_done: at most this many running lanes step in a "
+                              "buffer of their own (0: off; compiles the env step once more)", low=0)
     refill: bool = setting(False, "eval.refill", "a lane whose episode ends starts the next queued one (no idle lanes)")
 
     def __post_init__(self):
@@ -94,4 +99,5 @@ def evaluate_population(key: jax.Array, population: jax.Array, spec: PolicySpec,
     `step_cap` steps (`horizon`)."""
     return evaluate(key, population, task.env, spec, env_params=task.env_params, episodes=config.episodes,
                     chunk=config.chunk, horizon=step_cap, common=config.common_episodes, shaping=task.shaping,
-                    mesh=task.mesh, compaction=config.compaction, skip_done=config.skip_done, refill=config.refill)
+                    mesh=task.mesh, compaction=config.compaction, skip_done=config.skip_done,
+                    tail_lanes=config.tail_lanes, refill=config.refill)

@@ -22,7 +22,7 @@ SKIP_WIDTH = 0.5
 HOLD_AT_MOST = 7
 
 
-def lane_step(env: Env, skip_done: bool):
+def lane_step(env: Env, skip_done: bool, tail_lanes: int = 0):
     """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
 
     One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
@@ -34,6 +34,10 @@ def lane_step(env: Env, skip_done: bool):
     lane under `sparse.ONE_PASS_BELOW` (the env's own branches' rule): a queue's draining lanes then cost a whole
     batch each step; the tuned LunarLander evaluation (256 lanes per device) ran 1.2x faster in halves
     (`benchmarks/results_lunar_lander.md`, 2026-12-21).
+
+    `tail_lanes` (with `skip_done`; 0: off): when at most this many lanes run, they step in one buffer of that
+    many lanes instead of half the batch (`envs.sparse.branch`'s `narrow`), at the cost of compiling the step at
+    both widths. A queue's last episodes (a long one started late) then stop paying a half-batch step each.
     """
 
     def live(ops):
@@ -50,7 +54,7 @@ def lane_step(env: Env, skip_done: bool):
         if not skip_done:
             return live(ops)
         order_by = None if env.lane_order is None else env.lane_order(state)
-        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH, order_by=order_by)
+        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH, order_by=order_by, narrow=tail_lanes)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
 
@@ -71,16 +75,16 @@ def held(costly: jax.Array, running: jax.Array, waited: jax.Array) -> jax.Array:
     return costly & ~go
 
 
-def lanes_stepped(running: jax.Array, skip_done: bool) -> jax.Array:
-    """int32 lane-steps that one `lane_step` call computes for the running lanes `running` (bool `[lanes]`): every
-    lane without `skip_done`; with it, the running lanes' buffers with their padding. So `computed_steps` counts
-    what the CPU did, idle lanes included, and the ratio of real to computed steps is the schedule's lane
-    utilisation. (Under the vmap of a study's runs, whose lanes the skip buffers together, each run is counted as
-    if it ran alone.)"""
+def lanes_stepped(running: jax.Array, skip_done: bool, tail_lanes: int = 0) -> jax.Array:
+    """int32 lane-steps that one `lane_step(env, skip_done, tail_lanes)` call computes for the running lanes
+    `running` (bool `[lanes]`): every lane without `skip_done`; with it, the running lanes' buffers with their
+    padding. So `computed_steps` counts what the CPU did, idle lanes included, and the ratio of real to computed
+    steps is the schedule's lane utilisation. (Under the vmap of a study's runs, whose lanes the skip buffers
+    together, each run is counted as if it ran alone.)"""
     lanes = running.shape[0]
     if not skip_done:
         return jnp.int32(lanes)
-    return sparse.lanes_run(jnp.sum(running, dtype=jnp.int32), lanes, SKIP_WIDTH)
+    return sparse.lanes_run(jnp.sum(running, dtype=jnp.int32), lanes, SKIP_WIDTH, tail_lanes)
 
 
 def step_key(k_step: jax.Array, t, lane) -> jax.Array:

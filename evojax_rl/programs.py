@@ -59,8 +59,8 @@ class Fused:
 
         def run_returns(key, genomes):
             return episode_returns(key, genomes, task.env, config.policy, episodes, env_params=task.env_params,
-                                   chunk=evaluation.chunk, skip_done=evaluation.skip_done, refill=evaluation.refill,
-                                   mesh=task.mesh)
+                                   chunk=evaluation.chunk, skip_done=evaluation.skip_done,
+                                   tail_lanes=evaluation.tail_lanes, refill=evaluation.refill, mesh=task.mesh)
 
         shape = jax.ShapeDtypeStruct((candidates + 1, config.num_params), jnp.float32)
         if task.mesh is None:
@@ -125,7 +125,8 @@ class Queued:
         def evaluate(queue, genomes, step_cap):
             return episode_queue.run_sharded(queue, genomes, mesh=task.mesh, env=task.env,
                                              env_params=env_params, spec=config.policy, lanes=lanes,
-                                             horizon=step_cap, shaping=task.shaping, skip_done=evaluation.skip_done)
+                                             horizon=step_cap, shaping=task.shaping, skip_done=evaluation.skip_done,
+                                             tail_lanes=evaluation.tail_lanes)
 
         def tell(s, sums, computed, p):
             sums = episode_queue.unpadded(sums, self.devices, items)

@@ -53,10 +53,10 @@ class RolloutStats:
 
 
 def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k_step, shaping, stop_at,
-                skip_done: bool):
+                skip_done: bool, tail_lanes: int):
     """Steps the lanes of carry `c` (arrays `[P, B, ...]`: agent `p`'s layers drive its `B` lanes) until the
     horizon, or until at most `stop_at` lanes are still running."""
-    step = lane_step(env, skip_done)
+    step = lane_step(env, skip_done, tail_lanes)
     keys_of = jax.vmap(jax.vmap(step_key, in_axes=(None, None, 0)), in_axes=(None, None, 0))
     lanes = c["done"].size
     grid = c["done"].shape
@@ -77,7 +77,7 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
         return dict(
             c,
             t=c["t"] + 1,
-            computed=c["computed"] + lanes_stepped(alive.reshape(-1), skip_done),
+            computed=c["computed"] + lanes_stepped(alive.reshape(-1), skip_done, tail_lanes),
             obs=obs,
             state=state,
             done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
@@ -181,6 +181,7 @@ def evaluate(
     mesh: Optional[Mesh] = None,
     compaction: tuple[int, ...] = (8, 8),
     skip_done: bool = False,
+    tail_lanes: int = 0,
     refill: bool = False,
 ) -> RolloutStats:
     """Evaluates every agent of `population [pop, D]` on `episodes` episodes of `env`.
@@ -200,6 +201,8 @@ def evaluate(
         for envs whose step is expensive, where it costs one trace of the step rather than one per compaction
         level. It changes no result; `computed_steps` then counts the lanes the step computes
         (`lanes.lanes_stepped`: the running lanes' buffers with their padding).
+      tail_lanes: with `skip_done`, at most this many running lanes step in a buffer of their own
+        (`lanes.lane_step`; 0: off). It compiles the step once more and changes no result.
       refill: run each device's episodes as a queue over `chunk * episodes` lanes (`evojax_rl.episode_queue`): a lane
         whose episode ends starts the next one, so no lane idles until the queue runs dry and the slowest
         episode of a chunk no longer holds up the rest. It changes no result; `compaction` is then unused and
@@ -209,7 +212,8 @@ def evaluate(
     horizon = env.time_limit if horizon is None else horizon
     local = functools.partial(_evaluate_local, env=env, env_params=env_params, spec=spec, episodes=episodes,
                               chunk=chunk, horizon=horizon, common=common, shaping=shaping,
-                              compaction=tuple(compaction), skip_done=skip_done, refill=refill)
+                              compaction=tuple(compaction), skip_done=skip_done, tail_lanes=tail_lanes,
+                              refill=refill)
     if mesh is None or mesh.size == 1:
         return local(key, population)
     pop = PartitionSpec(POP_AXIS)
@@ -231,7 +235,7 @@ def returns_chunk(chunk: int, episodes: int) -> int:
 
 
 def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySpec, episodes: int, *, env_params=None,
-                    chunk: int = 4096, skip_done: bool = False, refill: bool = False,
+                    chunk: int = 4096, skip_done: bool = False, tail_lanes: int = 0, refill: bool = False,
                     mesh: Optional[Mesh] = None) -> jax.Array:
     """`[n, episodes]` returns of `genomes [n, D]` on the same `episodes` random episodes for every genome (so
     candidates are compared on equal terms), all in one lockstep rollout of about `chunk` lanes at a time
@@ -245,7 +249,7 @@ def episode_returns(key: jax.Array, genomes: jax.Array, env: Env, spec: PolicySp
     padded, _ = pad_rows(genomes, mesh.size if mesh is not None else 1)
     stats = evaluate(key, padded, env, spec, env_params=env_params, episodes=episodes,
                      chunk=returns_chunk(chunk, episodes), common=True, compaction=(), skip_done=skip_done,
-                     refill=refill, mesh=mesh)
+                     tail_lanes=tail_lanes, refill=refill, mesh=mesh)
     return stats.episode_returns[:genomes.shape[0]]
 
 

@@ -99,7 +99,14 @@ def test_refilling_lanes_changes_no_result(env_id):
         refilled = run(chunk=64, refill=True, common=common)
         _same(masked, refilled)
         np.testing.assert_array_equal(masked.episode_returns, refilled.episode_returns)
-    _same(masked, run(chunk=64, refill=True, common=False, skip_done=True))
+    skipped = run(chunk=64, refill=True, common=False, skip_done=True)
+    _same(masked, skipped)
+    # The queue's last lanes in a buffer of their own: the same results, fewer lanes computed at its end (random
+    # cars all run the 150 steps, so their queue's last round has more than 8 lanes and no narrow buffer).
+    tail = run(chunk=64, refill=True, common=False, skip_done=True, tail_lanes=8)
+    _same(masked, tail)
+    fewer = int(skipped.computed_steps.sum()) - int(tail.computed_steps.sum())
+    assert fewer > 0 if env_id == "CartPole-v1" else fewer == 0
     mesh = default_mesh(200)
     _same(run(chunk=64, compaction=(), mesh=mesh), run(chunk=64, refill=True, mesh=mesh))
     # Every computed step but those of the last, draining lanes is a real one.

@@ -35,6 +35,19 @@ def test_batched_equals_cond_per_agent(width):
     assert not np.isnan(np.asarray(out["y"])).any()
 
 
+@pytest.mark.parametrize("hi", [0.55, 1.0])
+def test_a_narrow_buffer_equals_cond_per_agent(hi):
+    """With `narrow`, a few agents needing `expensive` (hi 0.55: 3 of 37) run in one narrow buffer, many (hi 1.0)
+    in wide ones; either way every agent gets its own `cond`'s result, and no padding lane leaks into it."""
+    x = jnp.linspace(0.0, hi, 37)
+    out = jax.jit(jax.vmap(lambda xi: sparse.branch(xi >= 0.5, expensive, cheap, (xi, 3.0), width=16,
+                                                    narrow=4)))(x)
+    ref = per_agent(x, jnp.float32(3.0))
+    np.testing.assert_array_equal(out["y"], np.array([r["y"] for r in ref]))
+    np.testing.assert_array_equal(out["n"], np.array([r["n"] for r in ref]))
+    assert not np.isnan(np.asarray(out["y"])).any()
+
+
 @pytest.mark.parametrize("width", [3, 0.25])
 def test_order_by_changes_no_result(width):
     """Buffers filled by a key, NaN and infinite keys included, still give every agent its own `cond`'s result."""
@@ -232,11 +245,14 @@ def test_functions_are_traced_once_also_when_nested():
     assert calls == {"inner": 1, "outer": 1, "body": 1}
 
 
-@pytest.mark.parametrize("size, lo, width", [(37, 0.0, 4), (37, 0.0, 0.25), (37, -0.45, 4), (37, 2.0, 4),
-                                              (8, 0.0, 4)])
-def test_lanes_run_counts_the_lanes_expensive_runs_on(size, lo, width):
+@pytest.mark.parametrize("size, lo, width, narrow", [(37, 0.0, 4, 0), (37, 0.0, 0.25, 0), (37, -0.45, 4, 0),
+                                                      (37, 2.0, 4, 0), (8, 0.0, 4, 0), (37, -0.45, 16, 8),
+                                                      (37, 0.0, 16, 8), (37, -0.45, 16, 32)])
+def test_lanes_run_counts_the_lanes_expensive_runs_on(size, lo, width, narrow):
     """`lanes_run` gives the lanes on which the batched branch evaluates `expensive`, counted here by a callback
-    that runs once per lane (the buffers' padding lanes included)."""
+    that runs once per lane (the buffers' padding lanes included): with `narrow`, one buffer of `narrow` lanes
+    where few need it (lo -0.45: 4 of 37), buffers of `width` where more do (lo 0.0: 18), and no narrow buffer
+    wider than `width`."""
     x = jnp.linspace(lo, 1.0 + lo, size)  # lo 0.0: half the lanes need it; -0.45: a few; 2.0: all
     calls = []
 
@@ -245,6 +261,8 @@ def test_lanes_run_counts_the_lanes_expensive_runs_on(size, lo, width):
         return jnp.abs(o)
 
     jax.block_until_ready(jax.jit(jax.vmap(lambda xi: sparse.branch(xi >= 0.5, counted, lambda o: -o, xi,
-                                                                    width=width)))(x))
+                                                                    width=width, narrow=narrow)))(x))
     needed = int(jnp.sum(x >= 0.5))
-    assert 0 < needed and len(calls) == int(sparse.lanes_run(jnp.int32(needed), size, width)) >= needed
+    assert 0 < needed and len(calls) == int(sparse.lanes_run(jnp.int32(needed), size, width, narrow)) >= needed
+    if 0 < narrow < width:
+        assert len(calls) == (narrow if needed <= narrow else -(-needed // width) * width)

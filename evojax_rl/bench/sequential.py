@@ -2,8 +2,9 @@
 
 Sequential: NumPy operators (tournament selection, uniform crossover, Gaussian mutation, elites: the tuned
 preset's strategy) and every agent's episodes played one after another in Gymnasium's own env with a NumPy forward
-pass (`evojax_rl.deploy`). Vectorised: the programs of `evojax_rl.evolve` with the env's tuned settings on the local
-devices (one per core on a CPU), one generation per call. Both evaluate the same populations: the vectorised run
+pass (`evojax_rl.deploy`). Vectorised: the programs of `evojax_rl.evolve` with the env's tuned settings (and those a
+row's "settings" names on top, which change no result) on the local devices (one per core on a CPU), one generation
+per call. Both evaluate the same populations: the vectorised run
 steps generation by generation, and each timed generation is run `repeats` times from the same state, alternating
 with the sequential play of the population it evaluates, so that both sides see the machine at the same moments
 (a shared machine's speed drifts by 1.5x within minutes); each side's time is its median over the repeats. The
@@ -117,14 +118,16 @@ def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, see
                      "step_cap": cap})
     ours_s = statistics.median(r["ours_s"] for r in rows)
     seq_s = statistics.median(r["sequential_s"] for r in rows)
-    return {"env_id": env_id, "pop": pop, "episodes": evaluation.episodes, "ours_s": ours_s, "sequential_s": seq_s,
+    return {"env_id": env_id, "pop": pop, "settings": " ".join(assignments) or "tuned",
+            "episodes": evaluation.episodes, "ours_s": ours_s, "sequential_s": seq_s,
             "ratio": seq_s / ours_s, "ours_steps": statistics.median(r["ours_steps"] for r in rows),
             "sampled": len(played) < pop, "repeats": repeats, "compile_s": compile_s, "per_generation": rows}
 
 
 def _figure(fig, rows):
     ax = fig.subplots()
-    labels = [f"{r['env_id']}\npop {r['pop']:,}" for r in rows]
+    labels = [f"{r['env_id']}\npop {r['pop']:,}" + ("" if r["settings"] == "tuned" else f"\n{r['settings']}")
+              for r in rows]
     x = np.arange(len(rows))
     ax.bar(x - 0.2, [r["sequential_s"] for r in rows], 0.4, label="sequential (Gymnasium, NumPy)")
     ax.bar(x + 0.2, [r["ours_s"] for r in rows], 0.4, label="vectorised (evojax-rl)")
@@ -139,8 +142,9 @@ def _figure(fig, rows):
 
 def report(rows: list[dict]) -> Report:
     """`measure`'s rows as a report."""
-    columns = [("env_id", "env", ""), ("pop", "pop", ","), ("episodes", "episodes/agent", "d"),
-               ("ours_s", "vectorised s/gen", ".3f"), ("sequential_s", "sequential s/gen", ".2f"),
+    columns = [("env_id", "env", ""), ("pop", "pop", ","), ("settings", "settings", ""),
+               ("episodes", "episodes/agent", "d"), ("ours_s", "vectorised s/gen", ".3f"),
+               ("sequential_s", "sequential s/gen", ".2f"),
                ("sampled", "sampled", ""), ("repeats", "repeats", "d"), ("ratio", "ratio", ",.1f"),
                ("ours_steps", "env steps/gen", ",.0f"), ("compile_s", "compile s", ".1f")]
     return Report("sequential", "A GA generation: vectorised against sequential", columns, rows,
@@ -155,8 +159,10 @@ def per_generation_report(rows: list[dict]) -> Report:
         total = {key: sum(g[key] for g in timed)
                  for key in ("ours_s", "sequential_s", "ours_steps", "sequential_steps", "played")}
         for g in [*timed, {"generation": "all timed", "step_cap": "", **total}]:
-            lines.append({"env_id": row["env_id"], "pop": row["pop"], **g, "ratio": g["sequential_s"] / g["ours_s"]})
-    columns = [("env_id", "env", ""), ("pop", "pop", ","), ("generation", "generation", ""),
+            lines.append({"env_id": row["env_id"], "pop": row["pop"], "settings": row["settings"], **g,
+                          "ratio": g["sequential_s"] / g["ours_s"]})
+    columns = [("env_id", "env", ""), ("pop", "pop", ","), ("settings", "settings", ""),
+               ("generation", "generation", ""),
                ("step_cap", "step cap", ""), ("ours_s", "vectorised s", ".3f"), ("sequential_s", "sequential s", ".2f"),
                ("ratio", "ratio", ".1f"),
                ("ours_steps", "env steps (vectorised)", ",.0f"),
@@ -165,11 +171,19 @@ def per_generation_report(rows: list[dict]) -> Report:
     return Report("sequential", "A GA generation: vectorised against sequential, per generation", columns, lines)
 
 
+# LunarLander at 1,000 agents once more with the queue's last lanes in buffers of 16 (`eval.tail_lanes`): its
+# evaluation queue is ~8 rounds of episodes per lane, whose tail (a long episode started late) that speeds up, at
+# the cost of a second compilation of the step. The tuned preset leaves it off: on a trained population of its
+# 192 agents the gain was ~2% (benchmarks/results_lunar_lander.md, 2026-12-25).
+TAIL_LANES = ("LunarLander-v3", 1000, ("eval.tail_lanes=16",))
+
+
 def run(quick: bool) -> Report:
     """Full: CartPole-v1, MountainCar-v0 and LunarLander-v3 at pop 50, 1,000 and 10,000 (generations 1-3 timed,
-    at most 100 agents played sequentially). Quick: CartPole-v1 at 50 and 1,000 (generations 1-2, 20 agents).
-    Each timed generation is timed 3 times on both sides."""
+    at most 100 agents played sequentially), and `TAIL_LANES`. Quick: CartPole-v1 at 50 and 1,000 (generations
+    1-2, 20 agents). Each timed generation is timed 3 times on both sides."""
     generations, sample = (3, 20) if quick else (4, 100)
-    plan = ([("CartPole-v1", p) for p in (50, 1000)] if quick else
-            [(e, p) for e in ("CartPole-v1", "MountainCar-v0", "LunarLander-v3") for p in (50, 1000, 10000)])
-    return report([measure(env_id, pop, generations, 1, sample, 0, ()) for env_id, pop in plan])
+    plan = ([("CartPole-v1", p, ()) for p in (50, 1000)] if quick else
+            [(e, p, ()) for e in ("CartPole-v1", "MountainCar-v0", "LunarLander-v3") for p in (50, 1000, 10000)]
+            + [TAIL_LANES])
+    return report([measure(env_id, pop, generations, 1, sample, 0, assignments) for env_id, pop, assignments in plan])
