@@ -59,6 +59,9 @@ class EvalConfig:
 
     def __post_init__(self):
         schema.check(self)
+        if self.tail_lanes and not self.skip_done:  # the narrow buffer is one of the skip's
+            raise ValueError(f"eval.tail_lanes: {self.tail_lanes!r} is not allowed without eval.skip_done; "
+                             "allowed: 0, or set eval.skip_done=true")
 
 
 @dataclasses.dataclass(frozen=True)

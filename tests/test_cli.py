@@ -61,6 +61,8 @@ BAD = [
     (["run", "CartPole-v1", "--set", "sharing.radius=-1"], "sharing.radius"),
     (["run", "CartPole-v1", "--pop", "32", "--set", "eval.candidates=33"], "eval.candidates"),
     (["run", "CartPole-v1", "--set", "eval.candidates=0"], "eval.candidates"),
+    (["run", "CartPole-v1", "--set", "eval.tail_lanes=16"], "eval.tail_lanes: 16 is not allowed without"),
+    (["run", "CartPole-v1", "--set", "eval.tail_lanes=-1"], "eval.tail_lanes"),
     (["run", "CartPole-v1", "--pop", "8", "--set", "elites=2", "--set", "selection.tournament_size=9"],
      "selection.tournament_size"),
     (["run", "CartPole-v1", "--set", "selection.kind=lottery"], "selection.kind"),

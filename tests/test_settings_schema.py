@@ -17,6 +17,8 @@ from evojax_rl.trainer import Termination
 ROOT = Path(__file__).resolve().parents[1]
 ENV = envs.make("CartPole-v1")
 OBJECTS = (PolicySpec, GAConfig, GAParams, EvalConfig, Termination)
+# Settings allowed only beside another one: the assignments that make their alternative value valid.
+COMPANIONS = {"eval.tail_lanes": ("eval.skip_done=true",)}
 
 
 def _alternative(entry: schema.Setting):
@@ -50,7 +52,7 @@ def test_every_key_reaches_the_object_it_configures(key):
     assignment = f"{key}={str(value).lower() if isinstance(value, bool) else value}"
     if isinstance(value, str):
         assignment = f'{key}="{value}"'
-    resolved = settings.resolve("CartPole-v1", assignments=(assignment,))
+    resolved = settings.resolve("CartPole-v1", assignments=(assignment,) + COMPANIONS.get(key, ()))
     built = _built(resolved)
     reached = [getattr(built[cls], name) for cls in OBJECTS for name, e in schema.settings_of(cls) if e.key == key]
     expected = tuple(value) if isinstance(value, list) else value
