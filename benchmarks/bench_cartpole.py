@@ -16,7 +16,7 @@ from evojax_rl.bench import evaluation  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pops", type=int, nargs="+", default=[256, 4096, 65536])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--chunk", type=int, default=4096)

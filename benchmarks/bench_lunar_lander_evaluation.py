@@ -41,7 +41,7 @@ SCHEDULES = {"masked": {}, "skip": {"skip_done": True}, "refill": {"refill": Tru
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pop", type=int, default=1024)
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--horizon", type=int, default=400)

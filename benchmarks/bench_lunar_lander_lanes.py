@@ -42,7 +42,7 @@ def population(kind: str, champion, pop: int) -> jax.Array:
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", required=True, help="a LunarLander-v3 run folder (its champion seeds the population)")
     ap.add_argument("--population", choices=("trained", "random"), default="trained")
     ap.add_argument("--sizes", nargs="+", default=["192x64", "1024x256", "1024x512"], metavar="POPxCHUNK")

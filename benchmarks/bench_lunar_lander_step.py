@@ -106,7 +106,7 @@ def _figure(fig, rows):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", required=True, help="a LunarLander-v3 run folder (its champion seeds the population)")
     ap.add_argument("--lanes", type=int, nargs="+", default=[64, 256, 1024, 4096, 16384])
     ap.add_argument("--phases", type=int, nargs="+", default=[0, 100, 200, 300])

@@ -23,7 +23,7 @@ from evojax_rl.bench import scaling  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("--pops", type=int, nargs="+")
     parser.add_argument("--generations", type=int, default=4)

@@ -23,7 +23,7 @@ from evojax_rl.bench import sequential  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--envs", nargs="+", default=["CartPole-v1", "MountainCar-v0", "LunarLander-v3"])
     parser.add_argument("--pops", nargs="+", type=int, default=[50, 1000, 10000])
     parser.add_argument("--generations", type=int, default=4, help="generations run")

@@ -12,7 +12,7 @@ from evojax_rl.bench import startup
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("env_id", nargs="?", default="LunarLander-v3")
     ap.add_argument("--generations", type=int, default=2)
     args = ap.parse_args()

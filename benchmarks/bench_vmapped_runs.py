@@ -28,7 +28,7 @@ from evojax_rl.rollout import evaluate
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", required=True, help="a LunarLander-v3 run folder (its champion seeds the population)")
     ap.add_argument("--runs", type=int, default=4)
     ap.add_argument("--pop", type=int, default=64)

@@ -17,6 +17,7 @@ first dispatch).
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 
 import gymnasium
@@ -90,6 +91,9 @@ def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, see
         "eval.candidates": 1})
     config, params, evaluation, termination = settings.build(resolved, env)
     task = Task(env=env, mesh=default_mesh(pop))
+    chosen = " ".join(assignments) or "tuned"
+    label = f"{env_id} pop {pop:,} ({chosen})"
+    print(f"sequential: {label}: compiling", file=sys.stderr, flush=True)
     state = ga.init(run_keys(seed)[0], config, params)  # the state `evolve` starts from
     run, compile_s, _ = compiled_programs(config, params, evaluation, task, state, termination)
     state = run.state
@@ -113,12 +117,14 @@ def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, see
             sequential.append(seconds)
         gym.close()
         state = next_state
+        print(f"sequential: {label}: generation {g}: vectorised {statistics.median(ours):.3f} s, sequential "
+              f"{statistics.median(sequential):.2f} s", file=sys.stderr, flush=True)
         rows.append({"generation": g, "ours_s": statistics.median(ours), "sequential_s": statistics.median(sequential),
                      "ours_steps": metrics["real_steps"], "sequential_steps": steps, "played": len(played),
                      "step_cap": cap})
     ours_s = statistics.median(r["ours_s"] for r in rows)
     seq_s = statistics.median(r["sequential_s"] for r in rows)
-    return {"env_id": env_id, "pop": pop, "settings": " ".join(assignments) or "tuned",
+    return {"env_id": env_id, "pop": pop, "settings": chosen,
             "episodes": evaluation.episodes, "ours_s": ours_s, "sequential_s": seq_s,
             "ratio": seq_s / ours_s, "ours_steps": statistics.median(r["ours_steps"] for r in rows),
             "sampled": len(played) < pop, "repeats": repeats, "compile_s": compile_s, "per_generation": rows}
