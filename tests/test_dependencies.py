@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 IMPORT_NAMES = {"tomli-w": "tomli_w", "tensorboardx": "tensorboardX", "pyyaml": "yaml"}
 FIRST_PARTY = {"evojax_rl", "envs"}
 # declared for a library we import, which imports them only when a feature of it is used
-USED_THROUGH = {"flatbuffers": "jax.export's serialization (evojax_rl.program_store)"}
+USED_THROUGH = {"flatbuffers": "jax.export's serialization (evojax_rl.program_store)",
+                "ml_dtypes": "jax's dtypes, bounded for the start-up time"}
 
 
 def _imported(package: str) -> set[str]:
