@@ -96,11 +96,17 @@ def branch(needed: jax.Array, expensive: Callable[[Any], Any], cheap: Callable[[
                                      lambda picked, _: jax.vmap(expensive, in_axes=(axes,))(picked), order_by)
 
         wide = _lanes(width, lanes)
-        if not 0 < narrow < wide:
+        if not _has_narrow(narrow, wide):
             return in_buffers(wide)()
         return jax.lax.cond(jnp.sum(needed, dtype=jnp.int32) <= narrow, in_buffers(narrow), in_buffers(wide))
 
     return run(needed, order_by, operands)
+
+
+def _has_narrow(narrow: int, wide: int) -> bool:
+    """Whether a batched `branch` with buffers of `wide` lanes has a `narrow` one too: only one narrower than them
+    (0: none). `lanes_run` counts by the same rule."""
+    return 0 < narrow < wide
 
 
 def _whole(expensive_all: Callable, cheap_all: Callable, needed, consistent: bool) -> Callable:
@@ -124,7 +130,7 @@ def lanes_run(count: jax.Array, axis_size: int, width: int | float = 32, narrow:
     `axis_size` lanes runs `expensive` when `count` of them need it: whole buffers, padding included. What a lane
     schedule built on `branch` computes, beside what it needed."""
     wide = _lanes(width, axis_size)
-    per_pass = wide if not 0 < narrow < wide else jnp.where(count <= narrow, narrow, wide)
+    per_pass = jnp.where(count <= narrow, narrow, wide) if _has_narrow(narrow, wide) else wide
     return (-(-count // per_pass) * per_pass).astype(jnp.int32)
 
 

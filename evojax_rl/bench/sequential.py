@@ -117,11 +117,11 @@ def measure(env_id: str, pop: int, generations: int, skip: int, sample: int, see
             sequential.append(seconds)
         gym.close()
         state = next_state
-        print(f"sequential: {label}: generation {g}: vectorised {statistics.median(ours):.3f} s, sequential "
-              f"{statistics.median(sequential):.2f} s", file=sys.stderr, flush=True)
         rows.append({"generation": g, "ours_s": statistics.median(ours), "sequential_s": statistics.median(sequential),
                      "ours_steps": metrics["real_steps"], "sequential_steps": steps, "played": len(played),
                      "step_cap": cap})
+        print(f"sequential: {label}: generation {g}: vectorised {rows[-1]['ours_s']:.3f} s, sequential "
+              f"{rows[-1]['sequential_s']:.2f} s", file=sys.stderr, flush=True)
     ours_s = statistics.median(r["ours_s"] for r in rows)
     seq_s = statistics.median(r["sequential_s"] for r in rows)
     return {"env_id": env_id, "pop": pop, "settings": chosen,
