@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jax.sharding import Mesh, PartitionSpec
 
 from envs.core import Env
-from evojax_rl.lanes import episode_keys, held, lane_step, lanes_stepped, record, step_key
+from evojax_rl.lanes import LaneBuffers, episode_keys, held, lane_step, lanes_stepped, record, step_key
 from evojax_rl.policy import PolicySpec, apply, unflatten
 from evojax_rl.sharding import POP_AXIS
 
@@ -112,12 +112,12 @@ def per_agent(sums: dict, agents: int, episodes: int) -> tuple[jax.Array, ...]:
 
 
 def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicySpec, lanes: int, horizon, shaping,
-        skip_done: bool, tail_lanes: int = 0) -> tuple[dict, jax.Array]:
-    """Plays one device's `queue` (`count [1]`) with `genomes [n, D]` over `lanes` lanes.
+        buffers: LaneBuffers) -> tuple[dict, jax.Array]:
+    """Plays one device's `queue` (`count [1]`) with `genomes [n, D]` over `lanes` lanes, stepped as `buffers`
+    says.
 
-    With `skip_done`, lanes the env marks `costly` may wait a few steps for others (`lanes.held`), keeping their
-    state and episode time, so that the env's expensive branches run for many of them in one pass. `tail_lanes`:
-    see `lanes.lane_step`.
+    With `buffers.skip_done`, lanes the env marks `costly` may wait a few steps for others (`lanes.held`), keeping
+    their state and episode time, so that the env's expensive branches run for many of them in one pass.
 
     Returns per-item sums `{ret [items], length [items], lo [items, O], hi [items, O]}` (zero for skipped items)
     and the steps computed `[1]`.
@@ -125,7 +125,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
     items = queue.agent.shape[0]
     count = queue.count[0]
     width = min(lanes, items)
-    step = lane_step(env, skip_done, tail_lanes)
+    step = lane_step(env, buffers)
 
     # Every episode's reset, computed up front in one batch (a reset costs more than half a LunarLander step;
     # per step only the few lanes that start an episode gather theirs).
@@ -140,7 +140,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
     def body(c):
         active = c["item"] < count
         waiting = jnp.zeros_like(active)
-        if skip_done and env.costly is not None:  # without the skip a waiting lane would be stepped all the same
+        if buffers.skip_done and env.costly is not None:  # without the skip a waiting lane is stepped all the same
             waiting = held(active & jax.vmap(env.costly)(c["state"]), active, c["waited"])
             active = active & ~waiting
         safe = jnp.minimum(c["item"], items - 1)
@@ -158,7 +158,7 @@ def run(queue: Queue, genomes: jax.Array, *, env: Env, env_params, spec: PolicyS
         obs, state, genome = jax.tree.map(fresh, start(item), (obs, state, c["genome"]))
         return dict(
             next=c["next"] + jnp.sum(ended, dtype=jnp.int32),
-            computed=c["computed"] + lanes_stepped(active, skip_done, tail_lanes),
+            computed=c["computed"] + lanes_stepped(active, buffers),
             item=item, t=jnp.where(ended, 0, c["t"] + active), waited=jnp.where(waiting, c["waited"] + 1, 0),
             obs=obs, state=state, genome=genome,
             ret=jnp.where(ended, 0.0, sums["ret"]), length=jnp.where(ended, 0, sums["length"]),

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 
 from envs.core import Env
 from evojax_rl import schema
+from evojax_rl.lanes import LaneBuffers
 from evojax_rl.policy import PolicySpec
 from evojax_rl.rollout import RolloutStats, Shaping, evaluate
 from evojax_rl.schema import setting
@@ -62,6 +63,11 @@ class EvalConfig:
         if self.tail_lanes and not self.skip_done:  # the narrow buffer is one of the skip's
             raise ValueError(f"eval.tail_lanes: {self.tail_lanes!r} is not allowed without eval.skip_done; "
                              "allowed: 0, or set eval.skip_done=true")
+
+    @property
+    def lane_buffers(self) -> LaneBuffers:
+        """The lanes each env step computes, and in which buffers (`skip_done`, `tail_lanes`)."""
+        return LaneBuffers(self.skip_done, self.tail_lanes)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -4,6 +4,8 @@ queue). A lane is one running episode; a batch of lanes steps in lockstep throug
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
@@ -22,22 +24,40 @@ SKIP_WIDTH = 0.5
 HOLD_AT_MOST = 7
 
 
-def lane_step(env: Env, skip_done: bool, tail_lanes: int = 0):
-    """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis.
+@dataclasses.dataclass(frozen=True)
+class LaneBuffers:
+    """Which of a batch's lanes `lane_step` steps, and in which buffers (static; the `eval.skip_done` and
+    `eval.tail_lanes` settings). Neither changes a result.
+
+    Attributes:
+      skip_done: a finished lane keeps its observation and state (`envs.sparse.branch`): only the running lanes
+        are stepped, in buffers of half the lanes (`SKIP_WIDTH`), at every batch size. Halves, not quarters: the
+        LunarLander queue keeps nearly every lane running until it drains, and each buffer pays the step's fixed
+        cost again (`benchmarks/bench_lunar_lander_lanes.py`, trained population: 62k against 50k real
+        env-steps/s at 256 lanes per device, the same at 2048; whole lanes: slower at 2048). Nor one pass of
+        every lane under `sparse.ONE_PASS_BELOW` (the env's own branches' rule): a queue's draining lanes then
+        cost a whole batch each step; the tuned LunarLander evaluation (256 lanes per device) ran 1.2x faster in
+        halves (`benchmarks/results_lunar_lander.md`, 2026-12-21). Without it every lane is stepped.
+      tail_lanes: with `skip_done` (0: off), when at most this many lanes run, they step in one buffer of that
+        many lanes instead of half the batch (`envs.sparse.branch`'s `narrow`), at the cost of compiling the step
+        at both widths. A queue's last episodes (a long one started late) then stop paying a half-batch step each.
+    """
+
+    skip_done: bool = False
+    tail_lanes: int = 0
+
+    def __post_init__(self):
+        if self.tail_lanes < 0 or (self.tail_lanes and not self.skip_done):
+            raise ValueError(f"tail_lanes: {self.tail_lanes!r} is not allowed with skip_done={self.skip_done}; "
+                             "allowed: 0, or >= 1 with skip_done")
+
+
+def lane_step(env: Env, buffers: LaneBuffers):
+    """`(keys, state, action, obs, done, env_params) -> env.step's outputs`, batched over one lane axis, stepping
+    the lanes `buffers` says.
 
     One vmap over all lanes (not one per axis), so that the env's `envs.sparse` branches gather across the
-    whole buffer. With `skip_done`, a finished lane keeps its observation and state (`envs.sparse.branch`): only
-    the running lanes are stepped, in buffers of half the lanes (`SKIP_WIDTH`), at every batch size. Halves, not
-    quarters: the LunarLander queue keeps nearly every lane running until it drains, and each buffer pays the
-    step's fixed cost again (`benchmarks/bench_lunar_lander_lanes.py`, trained population: 62k against 50k real
-    env-steps/s at 256 lanes per device, the same at 2048; whole lanes: slower at 2048). Nor one pass of every
-    lane under `sparse.ONE_PASS_BELOW` (the env's own branches' rule): a queue's draining lanes then cost a whole
-    batch each step; the tuned LunarLander evaluation (256 lanes per device) ran 1.2x faster in halves
-    (`benchmarks/results_lunar_lander.md`, 2026-12-21).
-
-    `tail_lanes` (with `skip_done`; 0: off): when at most this many lanes run, they step in one buffer of that
-    many lanes instead of half the batch (`envs.sparse.branch`'s `narrow`), at the cost of compiling the step at
-    both widths. A queue's last episodes (a long one started late) then stop paying a half-batch step each.
+    whole buffer.
     """
 
     def live(ops):
@@ -51,10 +71,11 @@ def lane_step(env: Env, skip_done: bool, tail_lanes: int = 0):
 
     def one(key, state, action, obs, done, params):
         ops = (key, state, action, obs, params)
-        if not skip_done:
+        if not buffers.skip_done:
             return live(ops)
         order_by = None if env.lane_order is None else env.lane_order(state)
-        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH, order_by=order_by, narrow=tail_lanes)
+        return sparse.branch(~done, live, frozen, ops, width=SKIP_WIDTH, order_by=order_by,
+                             narrow=buffers.tail_lanes)
 
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None))
 
@@ -75,16 +96,16 @@ def held(costly: jax.Array, running: jax.Array, waited: jax.Array) -> jax.Array:
     return costly & ~go
 
 
-def lanes_stepped(running: jax.Array, skip_done: bool, tail_lanes: int = 0) -> jax.Array:
-    """int32 lane-steps that one `lane_step(env, skip_done, tail_lanes)` call computes for the running lanes
-    `running` (bool `[lanes]`): every lane without `skip_done`; with it, the running lanes' buffers with their
+def lanes_stepped(running: jax.Array, buffers: LaneBuffers) -> jax.Array:
+    """int32 lane-steps that one `lane_step(env, buffers)` call computes for the running lanes `running`
+    (bool `[lanes]`): every lane without `skip_done`; with it, the running lanes' buffers with their
     padding. So `computed_steps` counts what the CPU did, idle lanes included, and the ratio of real to computed
     steps is the schedule's lane utilisation. (Under the vmap of a study's runs, whose lanes the skip buffers
     together, each run is counted as if it ran alone.)"""
     lanes = running.shape[0]
-    if not skip_done:
+    if not buffers.skip_done:
         return jnp.int32(lanes)
-    return sparse.lanes_run(jnp.sum(running, dtype=jnp.int32), lanes, SKIP_WIDTH, tail_lanes)
+    return sparse.lanes_run(jnp.sum(running, dtype=jnp.int32), lanes, SKIP_WIDTH, buffers.tail_lanes)
 
 
 def step_key(k_step: jax.Array, t, lane) -> jax.Array:

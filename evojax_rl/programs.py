@@ -125,8 +125,8 @@ class Queued:
         def evaluate(queue, genomes, step_cap):
             return episode_queue.run_sharded(queue, genomes, mesh=task.mesh, env=task.env,
                                              env_params=env_params, spec=config.policy, lanes=lanes,
-                                             horizon=step_cap, shaping=task.shaping, skip_done=evaluation.skip_done,
-                                             tail_lanes=evaluation.tail_lanes)
+                                             horizon=step_cap, shaping=task.shaping,
+                                             buffers=evaluation.lane_buffers)
 
         def tell(s, sums, computed, p):
             sums = episode_queue.unpadded(sums, self.devices, items)

@@ -20,7 +20,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from envs.core import Env
 from evojax_rl import episode_queue
-from evojax_rl.lanes import episode_keys, lane_step, lanes_stepped, record, step_key
+from evojax_rl.lanes import LaneBuffers, episode_keys, lane_step, lanes_stepped, record, step_key
 from evojax_rl.policy import PolicySpec, apply, unflatten
 from evojax_rl.sharding import POP_AXIS, pad_rows
 
@@ -53,10 +53,10 @@ class RolloutStats:
 
 
 def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k_step, shaping, stop_at,
-                skip_done: bool, tail_lanes: int):
+                buffers: LaneBuffers):
     """Steps the lanes of carry `c` (arrays `[P, B, ...]`: agent `p`'s layers drive its `B` lanes) until the
     horizon, or until at most `stop_at` lanes are still running."""
-    step = lane_step(env, skip_done, tail_lanes)
+    step = lane_step(env, buffers)
     keys_of = jax.vmap(jax.vmap(step_key, in_axes=(None, None, 0)), in_axes=(None, None, 0))
     lanes = c["done"].size
     grid = c["done"].shape
@@ -77,7 +77,7 @@ def _step_lanes(c, layers, *, env: Env, env_params, spec: PolicySpec, horizon, k
         return dict(
             c,
             t=c["t"] + 1,
-            computed=c["computed"] + lanes_stepped(alive.reshape(-1), skip_done, tail_lanes),
+            computed=c["computed"] + lanes_stepped(alive.reshape(-1), buffers),
             obs=obs,
             state=state,
             done=c["done"] | terminated | truncated | (c["t"] + 1 >= horizon),
@@ -197,12 +197,12 @@ def evaluate(
       mesh: a 1-D `jax.sharding.Mesh` with axis `"pop"`; `pop` must divide by its size.
       compaction: shrink factors of the running-lane buffer (see `_run_compacting`); () turns compaction off.
         It changes no result, only how many masked steps are computed.
-      skip_done: step only the running lanes, every step, in buffers of half the lanes (`lanes.lane_step`):
+      skip_done: step only the running lanes, every step, in buffers of half the lanes (`lanes.LaneBuffers`):
         for envs whose step is expensive, where it costs one trace of the step rather than one per compaction
         level. It changes no result; `computed_steps` then counts the lanes the step computes
         (`lanes.lanes_stepped`: the running lanes' buffers with their padding).
       tail_lanes: with `skip_done`, at most this many running lanes step in a buffer of their own
-        (`lanes.lane_step`; 0: off). It compiles the step once more and changes no result.
+        (`lanes.LaneBuffers`; 0: off). It compiles the step once more and changes no result.
       refill: run each device's episodes as a queue over `chunk * episodes` lanes (`evojax_rl.episode_queue`): a lane
         whose episode ends starts the next one, so no lane idles until the queue runs dry and the slowest
         episode of a chunk no longer holds up the rest. It changes no result; `compaction` is then unused and
@@ -212,7 +212,7 @@ def evaluate(
     horizon = env.time_limit if horizon is None else horizon
     local = functools.partial(_evaluate_local, env=env, env_params=env_params, spec=spec, episodes=episodes,
                               chunk=chunk, horizon=horizon, common=common, shaping=shaping,
-                              compaction=tuple(compaction), skip_done=skip_done, tail_lanes=tail_lanes,
+                              compaction=tuple(compaction), buffers=LaneBuffers(skip_done, tail_lanes),
                               refill=refill)
     if mesh is None or mesh.size == 1:
         return local(key, population)
@@ -274,5 +274,5 @@ def spread_returns(key: jax.Array, genome: jax.Array, env: Env, spec: PolicySpec
     sums, _ = episode_queue.run_sharded(queue, genomes, mesh=mesh, env=env,
                                         env_params=env.default_params if env_params is None else env_params,
                                         spec=spec, lanes=share, horizon=env.time_limit, shaping=None,
-                                        skip_done=skip_done)
+                                        buffers=LaneBuffers(skip_done))
     return sums["ret"][:episodes]  # item p < episodes is episode p

@@ -115,6 +115,15 @@ def test_refilling_lanes_changes_no_result(env_id):
     assert computed - real < 64 * 3 * 150
 
 
+@pytest.mark.parametrize("skip_done, tail_lanes", [(False, 8), (True, -1)])
+def test_a_narrow_buffer_needs_the_skip(skip_done, tail_lanes):
+    """`tail_lanes` is a buffer of the skip of finished lanes: without the skip, or below 0, it is an error, not a
+    setting that does nothing."""
+    env, spec, genomes = _population("CartPole-v1", 8)
+    with pytest.raises(ValueError, match="tail_lanes"):
+        evaluate(jax.random.key(0), genomes, env, spec, skip_done=skip_done, tail_lanes=tail_lanes)
+
+
 def test_a_lane_order_changes_no_result():
     """An env's `lane_order` decides which running lanes share a buffer of the skip of finished lanes; every
     episode's result stays the same. Here a key that reshuffles CartPole's lanes every step (the pole's angle)."""
