@@ -6,9 +6,9 @@ sizes of your choice (`evojax-rl bench evaluation` runs the standard ones; the m
 
 from __future__ import annotations
 
-from evojax_rl.machine import describe, use_all_cpu_cores
+from evojax_rl.machine import describe, use_xla_cpu_flags
 
-use_all_cpu_cores()  # before jax starts
+use_xla_cpu_flags()  # before jax starts
 
 import argparse  # noqa: E402
 

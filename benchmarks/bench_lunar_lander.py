@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+from evojax_rl.machine import use_xla_cpu_flags
+
+use_xla_cpu_flags(devices=2)  # before jax starts
 
 import argparse  # noqa: E402
 import sys  # noqa: E402

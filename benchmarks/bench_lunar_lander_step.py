@@ -16,9 +16,9 @@ second, and the ms of the rest.
 
 from __future__ import annotations
 
-import os
+from evojax_rl.machine import use_xla_cpu_flags
 
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+use_xla_cpu_flags(devices=1)  # before jax starts
 
 import argparse  # noqa: E402
 import functools  # noqa: E402

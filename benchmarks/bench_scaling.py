@@ -9,10 +9,10 @@ Writes `scaling-ENV_ID.md`, `.json` and `.png` to `--out`.
 
 from __future__ import annotations
 
-from evojax_rl.machine import use_all_cpu_cores
+from evojax_rl.machine import use_xla_cpu_flags
 
 # The results' machine line names the devices each size runs on (one per core, as its process gets them).
-use_all_cpu_cores()
+use_xla_cpu_flags()
 
 import argparse  # noqa: E402
 import sys  # noqa: E402

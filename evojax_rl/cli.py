@@ -632,7 +632,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Runs the command line on `argv` (default `sys.argv[1:]`); returns the exit status (2: bad input)."""
     commands = {"run": cmd_run, "eval": cmd_eval, "plot": cmd_plot, "experiment": cmd_experiment, "sweep": cmd_sweep,
                 "bench": cmd_bench, "envs": cmd_envs, "presets": cmd_presets, "settings": cmd_settings}
-    machine.use_all_cpu_cores()  # before anything imports jax (building the parser lists the presets)
+    machine.use_xla_cpu_flags()  # before anything imports jax (building the parser lists the presets)
     try:
         args = _parser().parse_args(argv)
         return commands[args.command](args)

@@ -8,15 +8,35 @@ from importlib.metadata import version
 from typing import Optional
 
 
-def use_all_cpu_cores(environ=os.environ) -> None:
-    """Exposes one XLA CPU device per core in `environ`'s XLA_FLAGS (before jax starts in that process), unless
-    the flags already set a count, so the population can be sharded over them.
+# XLA's CPU backend runs a while loop's body as thunks, one kernel launch per fused op and iteration, except for a
+# loop whose body accesses fewer bytes than a threshold (its cost analysis; `SmallWhileLoopHoistingPass`, set through
+# `--xla_backend_extra_options`, default 1,024), which it compiles into one function. LunarLander's solver loops (180
+# velocity and up to 60 position iterations over buffers of 16-128 lanes, 40-140 kernels an iteration) are far
+# over the default and pay a launch per kernel and iteration. This threshold is above any loop's, so every loop is
+# compiled whole: 6 generations of the tuned LunarLander-v3 run (seed 3) ran at 1.5x the env-steps/s with the same
+# results up to float32 rounding, and CartPole's evaluation as fast as before (benchmarks/results_lunar_lander.md,
+# 2026-12-25). Every loop, not only small ones: with 1e6, the same computation's loops were compiled either way by
+# its batch size, and two code paths that agree bit for bit (`tests/test_lunar_lander_solver.py`) no longer did.
+WHOLE_LOOP_BYTES = 10**12
 
-    XLA runs one device's loop on about one core; with one device per core the rollout uses every core.
+
+def use_xla_cpu_flags(environ=os.environ, devices: Optional[int] = None) -> None:
+    """Sets the XLA flags evojax-rl runs a CPU with in `environ`'s XLA_FLAGS (before jax starts in that process),
+    each unless the flags already set it:
+
+    - `devices` XLA CPU devices (`--xla_force_host_platform_device_count`; default one per core), so that the
+      population can be sharded over them: XLA runs one device's loop on about one core, so with one device per
+      core the rollout uses every core;
+    - every while loop compiled into one function (`WHOLE_LOOP_BYTES`; skipped where the flags already set
+      `--xla_backend_extra_options`).
+
+    Neither changes a result beyond float32 rounding; on other backends XLA ignores them.
     """
-    flag = "--xla_force_host_platform_device_count"
-    if flag not in environ.get("XLA_FLAGS", ""):
-        environ["XLA_FLAGS"] = f"{environ.get('XLA_FLAGS', '')} {flag}={os.cpu_count() or 1}".strip()
+    flags = environ.get("XLA_FLAGS", "")
+    wanted = {"--xla_force_host_platform_device_count": str(devices or os.cpu_count() or 1),
+              "--xla_backend_extra_options": f"xla_cpu_small_while_loop_byte_threshold={WHOLE_LOOP_BYTES}"}
+    added = [f"{flag}={value}" for flag, value in wanted.items() if flag not in flags]
+    environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()
 
 
 def cpu_model() -> str:

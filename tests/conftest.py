@@ -1,7 +1,12 @@
 import os
 
-# Two XLA CPU devices (set before jax starts), so the sharded paths run in the suite as they do in the CLI.
+# Two XLA CPU devices (set before jax starts), so the sharded paths run in the suite as they do in the CLI, and the
+# CLI's other XLA flags (`evojax_rl.machine.use_xla_cpu_flags`), so the suite compiles what the CLI runs.
 os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2".strip()
+
+from evojax_rl.machine import use_xla_cpu_flags  # noqa: E402
+
+use_xla_cpu_flags()
 
 import tempfile  # noqa: E402
 

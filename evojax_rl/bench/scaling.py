@@ -19,7 +19,7 @@ import sys
 import time
 
 from evojax_rl.bench import Report, method
-from evojax_rl.machine import use_all_cpu_cores
+from evojax_rl.machine import use_xla_cpu_flags
 
 FULL = {"CartPole-v1": [2 ** k for k in range(6, 21, 2)], "LunarLander-v3": [2 ** k for k in range(6, 17, 2)]}
 QUICK = {"CartPole-v1": [64, 1024, 16384]}
@@ -71,7 +71,7 @@ def measure(env_id: str, pop: int, generations: int, assignments: tuple[str, ...
     if generations < 3:
         raise ValueError(f"generations: {generations} is not allowed; allowed: >= 3 (generations 1 .. G-1 are timed)")
     env = dict(os.environ)
-    use_all_cpu_cores(env)
+    use_xla_cpu_flags(env)
     command = [sys.executable, "-m", "evojax_rl.bench.scaling", env_id, str(pop), str(generations), *assignments]
     proc = subprocess.run(command, stdout=subprocess.PIPE, text=True, env=env)
     if proc.returncode:
