@@ -13,10 +13,11 @@ from typing import Optional
 # `--xla_backend_extra_options`, default 1,024), which it compiles into one function. LunarLander's solver loops (180
 # velocity and up to 60 position iterations over buffers of 16-128 lanes, 40-140 kernels an iteration) are far
 # over the default and pay a launch per kernel and iteration. This threshold is above any loop's, so every loop is
-# compiled whole: 6 generations of the tuned LunarLander-v3 run (seed 3) ran at 1.5x the env-steps/s with the same
-# results up to float32 rounding, and CartPole's evaluation as fast as before (benchmarks/results_lunar_lander.md,
-# 2026-12-25). Every loop, not only small ones: with 1e6, the same computation's loops were compiled either way by
-# its batch size, and two code paths that agree bit for bit (`tests/test_lunar_lander_solver.py`) no longer did.
+# compiled whole: 6 generations of the tuned LunarLander-v3 run (seed 3) ran at 62.9k against 34.3k env-steps/s
+# with the same results up to float32 rounding, and CartPole's evaluation as fast as before
+# (benchmarks/results_lunar_lander.md, 2026-12-25). Every loop, not only small ones: with 1e6, the same
+# computation's loops were compiled either way by its batch size, and two code paths that agree bit for bit
+# (`tests/test_lunar_lander_solver.py`) no longer did.
 WHOLE_LOOP_BYTES = 10**12
 
 
