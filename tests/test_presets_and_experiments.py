@@ -44,8 +44,8 @@ def test_env_table_inherits_another_envs_table(tmp_path, monkeypatch):
 
 def test_continuous_lunar_lander_inherits_the_discrete_ones_ga():
     continuous, discrete = settings.resolve("LunarLanderContinuous-v3"), settings.resolve("LunarLander-v3")
-    for key in ("pop", "generations", "mutation.rate", "mutation.decay", "policy.hidden", "horizon.start",
-                "eval.refill"):
+    for key in ("pop", "generations", "crossover.rate", "mutation.rate", "mutation.decay", "policy.hidden",
+                "horizon.start", "eval.refill"):
         assert continuous[key] == discrete[key] != settings.defaults()[key]
 
 
