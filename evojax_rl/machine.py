@@ -52,14 +52,38 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def cpu_kind(cpuinfo: str = "/proc/cpuinfo") -> str:
+    """The CPU's family, model and widest vector instructions, e.g. "family 26 model 2, AVX-512" (Linux's
+    /proc/cpuinfo on x86; "" where it says none). XLA compiles for the host CPU, so float32 results can differ in
+    the last bits between kinds, and a LunarLander run's trajectory with them: the kind says which runs agree."""
+    fields = {}
+    try:
+        with open(cpuinfo) as f:
+            for line in f:
+                if not line.strip():
+                    break  # the first processor's block
+                key, _, value = line.partition(":")
+                fields[key.strip()] = value.strip()
+    except OSError:
+        return ""
+    if "cpu family" not in fields:
+        return ""
+    flags = set(fields.get("flags", "").split())
+    vector = next((name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"))
+                   if flag in flags), "SSE")
+    return f"family {fields['cpu family']} model {fields.get('model', '?')}, {vector}"
+
+
 def describe(devices: Optional[list] = None) -> dict:
-    """Versions, CPU, cores and the devices used (default: every local device), with a one-line `summary`."""
+    """Versions, CPU (model and `cpu_kind`), cores and the devices used (default: every local device), with a
+    one-line `summary`."""
     import jax
 
     devices = list(jax.local_devices()) if devices is None else devices
     info = {"jax": jax.__version__, "jaxlib": version("jaxlib"), "backend": jax.default_backend(),
             "devices": len(devices), "device_kind": devices[0].device_kind, "processes": jax.process_count(),
-            "cpu": cpu_model(), "cores": os.cpu_count()}
-    info["summary"] = (f"{info['cpu']}, {info['cores']} cores, jax {info['jax']} ({info['backend']}, "
+            "cpu": cpu_model(), "cpu_kind": cpu_kind(), "cores": os.cpu_count()}
+    kind = f" ({info['cpu_kind']})" if info["cpu_kind"] else ""
+    info["summary"] = (f"{info['cpu']}{kind}, {info['cores']} cores, jax {info['jax']} ({info['backend']}, "
                        f"{info['devices']} x {info['device_kind']})")
     return info

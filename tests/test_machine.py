@@ -5,7 +5,7 @@ import os
 import jax
 import jax.numpy as jnp
 
-from evojax_rl.machine import WHOLE_LOOP_BYTES, use_xla_cpu_flags
+from evojax_rl.machine import WHOLE_LOOP_BYTES, cpu_kind, use_xla_cpu_flags
 
 
 def test_flags_are_added_once_and_a_users_own_are_kept():
@@ -27,3 +27,16 @@ def test_a_loop_over_megabytes_is_compiled_into_one_function():
     loop = jax.jit(lambda x: jax.lax.fori_loop(0, 180, lambda i, c: jnp.sin(c) * 0.5 + x, x))
     compiled = loop.lower(jnp.ones(1_000_000, jnp.float32)).compile().as_text()
     assert 'xla_cpu_small_call="true"' in compiled
+
+
+def test_cpu_kind_names_family_model_and_vector_width(tmp_path):
+    """What tells two machines of one model name apart for XLA: family, model and the widest vector extension."""
+    block = "processor\t: {n}\nmodel name\t: AMD EPYC\ncpu family\t: {family}\nmodel\t\t: 2\nflags\t\t: {flags}\n"
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text(block.format(n=0, family=26, flags="fpu sse4_2 avx avx2 fma avx512f avx512bw") + "\n"
+                       + block.format(n=1, family=99, flags="fpu"))
+    assert cpu_kind(str(cpuinfo)) == "family 26 model 2, AVX-512"  # the first processor's block
+    cpuinfo.write_text(block.format(n=0, family=25, flags="fpu sse4_2 avx avx2 fma"))
+    assert cpu_kind(str(cpuinfo)) == "family 25 model 2, AVX2"
+    cpuinfo.write_text("processor\t: 0\nCPU implementer\t: 0x41\nFeatures\t: fp asimd\n")  # arm64: no family
+    assert cpu_kind(str(cpuinfo)) == "" and cpu_kind(str(tmp_path / "missing")) == ""
