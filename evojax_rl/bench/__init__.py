@@ -1,11 +1,12 @@
 """`evojax-rl bench`: the speed benchmarks, each measured side by side with its baseline in one run.
 
 Parts (`PARTS`): `evaluation` (CartPole-v1's vectorised evaluation against a Gymnasium + NumPy loop), `sequential`
-(a whole GA generation against the same GA run the paper's way, one agent after another in Gymnasium),
-`scaling` (a generation against the population, with peak memory) and `startup` (a CLI run's start with a cold
-and a warm compile cache). Each part's `run(quick)` returns a `Report`; `write` saves it as `NAME.md`,
-`NAME.json` (rows, date, the machine: `evojax_rl.machine.describe`) and `NAME.png` in the output folder
-(`benchmarks/results/` in a checkout). `--quick` sizes finish within two minutes on 2 cores, for a test.
+(a whole GA generation against the same GA run the paper's way, one agent after another in Gymnasium), `scaling` (a
+generation against the population, with peak memory), `startup` (a CLI run's start with a cold and a warm compile
+cache) and `training` (a training run's env-steps/s against one Gymnasium process and EnvPool). Each part's
+`run(quick)` returns a `Report`; `write` saves it as `NAME.md`, `NAME.json` (rows, date, the machine:
+`evojax_rl.machine.describe`) and `NAME.png` in the output folder (`benchmarks/results/` in a checkout). `--quick`
+sizes finish within two minutes on 2 cores, for a test.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import json
 from pathlib import Path
 from typing import Any, Callable, Optional
 
-PARTS = ("evaluation", "sequential", "scaling", "startup")
+PARTS = ("evaluation", "sequential", "scaling", "startup", "training")
 
 
 @dataclasses.dataclass
@@ -28,7 +29,7 @@ class Report:
       name: the part (`PARTS`), also the files' stem.
       title: a heading.
       columns: (row key, column heading, format spec) of the table, in order.
-      rows: one dict per measurement (JSON-able).
+      rows: one dict per measurement (JSON-able; None where a value was not measured, "-" in the table).
       notes: lines printed under the table (how it was measured).
       figure: draws the rows into a matplotlib `Figure` it is given (None: no PNG).
     """
@@ -45,7 +46,8 @@ class Report:
         lines = ["| " + " | ".join(head for _, head, _ in self.columns) + " |",
                  "|" + "|".join("---:" if spec else "---" for _, _, spec in self.columns) + "|"]
         for row in self.rows:
-            lines.append("| " + " | ".join(format(row[key], spec) for key, _, spec in self.columns) + " |")
+            lines.append("| " + " | ".join("-" if row[key] is None else format(row[key], spec)
+                                           for key, _, spec in self.columns) + " |")
         return lines
 
 
