@@ -26,6 +26,7 @@ from typing import Optional
 
 import gymnasium
 import numpy as np
+from gymnasium.vector.utils import batch_space
 
 from evojax_rl.bench import Report, method
 
@@ -39,13 +40,6 @@ def training_rate(env_id: str, seed: int, out: Path, generations: Optional[int] 
     if run.returncode:
         raise RuntimeError(f"{' '.join(command[2:])} failed:\n{run.stderr}")
     return json.loads((out / "summary.json").read_text())
-
-
-def random_actions(space, rng: np.random.Generator, n: int) -> np.ndarray:
-    """`[n, ...]` uniform random actions of a Gymnasium action space (Discrete or Box)."""
-    if isinstance(space, gymnasium.spaces.Discrete):
-        return rng.integers(0, space.n, n)
-    return rng.uniform(space.low, space.high, (n, *space.shape)).astype(space.dtype)
 
 
 def median_rate(step_block, seconds: float, repeats: int) -> float:
@@ -64,10 +58,11 @@ def gym_rate(env_id: str, seconds: float, repeats: int) -> float:
     """Steps/s of one Gymnasium `env_id` with random actions, resets included."""
     env = gymnasium.make(env_id)
     env.reset(seed=0)
-    rng = np.random.default_rng(0)
+    actions = batch_space(env.action_space, 100)  # 100 uniform random actions per draw
+    actions.seed(0)
 
     def step_block():
-        for action in random_actions(env.action_space, rng, 100):
+        for action in actions.sample():
             _, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 env.reset()
@@ -85,10 +80,11 @@ def envpool_rate(env_id: str, num_envs: int, seconds: float, repeats: int) -> fl
     pool = envpool.make(env_id, env_type="gymnasium", num_envs=num_envs, batch_size=num_envs,
                         num_threads=os.cpu_count(), seed=0)
     pool.reset()
-    rng = np.random.default_rng(0)
+    actions = batch_space(pool.action_space, num_envs)  # one uniform random action per env
+    actions.seed(0)
 
     def step_block():
-        *_, info = pool.step(random_actions(pool.action_space, rng, num_envs))
+        *_, info = pool.step(actions.sample())
         return int(np.count_nonzero(info["elapsed_step"]))  # 0: the step only reset that env
 
     rate = median_rate(step_block, seconds, repeats)
