@@ -40,32 +40,31 @@ def use_xla_cpu_flags(environ=os.environ, devices: Optional[int] = None) -> None
     environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()
 
 
-def cpu_model() -> str:
-    """The CPU's model name (Linux's /proc/cpuinfo; elsewhere what `platform` knows)."""
+def _first_cpu(cpuinfo: str = "/proc/cpuinfo") -> dict[str, str]:
+    """The fields of the first processor's block of Linux's /proc/cpuinfo ({} where it cannot be read)."""
+    fields = {}
     try:
-        with open("/proc/cpuinfo") as f:
+        with open(cpuinfo) as f:
             for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                if not line.strip():
+                    break
+                key, _, value = line.partition(":")
+                fields[key.strip()] = value.strip()
     except OSError:
         pass
-    return platform.processor() or platform.machine()
+    return fields
+
+
+def cpu_model() -> str:
+    """The CPU's model name (Linux's /proc/cpuinfo; elsewhere what `platform` knows)."""
+    return _first_cpu().get("model name") or platform.processor() or platform.machine()
 
 
 def cpu_kind(cpuinfo: str = "/proc/cpuinfo") -> str:
     """The CPU's family, model and widest vector instructions, e.g. "family 26 model 2, AVX-512" (Linux's
     /proc/cpuinfo on x86; "" where it says none). XLA compiles for the host CPU, so float32 results can differ in
     the last bits between kinds, and a LunarLander run's trajectory with them: the kind says which runs agree."""
-    fields = {}
-    try:
-        with open(cpuinfo) as f:
-            for line in f:
-                if not line.strip():
-                    break  # the first processor's block
-                key, _, value = line.partition(":")
-                fields[key.strip()] = value.strip()
-    except OSError:
-        return ""
+    fields = _first_cpu(cpuinfo)
     if "cpu family" not in fields:
         return ""
     flags = set(fields.get("flags", "").split())
