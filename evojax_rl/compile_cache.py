@@ -14,7 +14,9 @@ Where the cache lives, first match wins:
 4. `$XDG_CACHE_HOME/evojax-rl/jax`, `XDG_CACHE_HOME` defaulting to `~/.cache`.
 
 A folder that cannot be written costs one warning line and a cold compile, never a failed run; so does a corrupt
-entry (JAX then compiles afresh and overwrites it).
+entry (JAX then compiles afresh and overwrites it). One folder may serve machines of several kinds of CPU (a shared
+home): JAX's key of an entry hashes the CPU topology's fingerprint, which names the compiler's CPU target and its
+instruction set, so each kind compiles and finds its own entries (tests/test_compile_cache.py).
 """
 
 from __future__ import annotations

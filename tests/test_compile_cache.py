@@ -1,6 +1,6 @@
 """The persistent compilation cache: where it lives, that it can be moved and disabled, that a hit gives the cold
-run's results bit for bit, and that a bad cache folder (compiled entries and stored traced programs) costs one
-warning line, never a run."""
+run's results bit for bit, that a bad cache folder (compiled entries and stored traced programs) costs one
+warning line, never a run, and that a folder shared by several kinds of CPU serves each its own code."""
 
 import json
 import os
@@ -9,8 +9,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from evojax_rl import compile_cache, program_store
+from evojax_rl import compile_cache, machine, program_store
 
 SMALL = ["CartPole-v1", "--pop", "64", "--generations", "3", "--set", "policy.hidden=[8]", "--set",
          "termination.target=1000", "--quiet"]
@@ -87,3 +88,23 @@ def test_unwritable_cache_folder_costs_one_warning_line(tmp_path):
     warnings = _warnings(proc.stderr)
     assert len(warnings) == 1 and "not writable" in warnings[0], proc.stderr
     assert summary["compile_cache"] == "off" and summary["champion_mean_return"] > 0
+
+
+def _topology_fingerprint(max_isa: str) -> str:
+    """The fingerprint of this machine's CPU topology that JAX hashes into every cache key, in a process whose XLA
+    targets at most the instruction set `max_isa` (as a machine of an older CPU kind would)."""
+    code = ("import jax; from jax._src.lib import xla_client; "
+            "print(xla_client.get_topology_for_devices(jax.devices()).fingerprint())")
+    env = {**os.environ, "XLA_FLAGS": f"--xla_cpu_max_isa={max_isa}"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.strip()
+
+
+@pytest.mark.skipif(not machine.cpu_kind().endswith(("AVX2", "AVX-512")), reason="needs an x86 CPU with AVX2")
+def test_cache_key_names_the_cpu_target_so_a_shared_folder_serves_each_cpu_kind_its_own_code():
+    # One cache folder may serve machines of several CPU kinds (a shared home): XLA compiles for the host's
+    # instruction set, so code compiled on one kind must never load on another. JAX keys an entry by its XLA
+    # flags (the same on every machine: the CLI sets them) and by the CPU topology's fingerprint, which must then
+    # name the CPU target; capping the target's instruction set stands in for a second kind of CPU here.
+    assert _topology_fingerprint("AVX2") != _topology_fingerprint("SSE4_2")
